@@ -297,3 +297,49 @@ def test_stream_reports_stale_after_staleness():
     assert not core.stale(1.1) and core.stale(1.21)
     core.push(1.3, [0.01, 0, 0])
     assert not core.stale(1.5) and core.stale(1.51)
+
+
+@pytest.mark.parametrize("name", ["circle_keep", "circle_turn_leadin"])
+def test_circle_phase_of_angle_inverts_the_rate_profile(name):
+    """phase_of_angle(|ψ(s)|) = s on the start ramp, the cruise and the end ramp."""
+    core = _cores()[name]
+    for s in np.linspace(0.0, core.s_end, 57):
+        psi, _ = core.angle_at(s)
+        assert core.phase_of_angle(abs(psi)) == pytest.approx(s, abs=1e-7)
+
+
+def test_circle_direction_phase_is_the_hands_angle_behind_the_reference():
+    """A hand off the circle (radius and centre wrong by centimetres, as under a detector error)
+    and 30° behind the reference gets the phase of its own angle about the axis; a hand ahead of
+    the reference gets the reference's phase; the result is never ahead of s."""
+    core = CircleCore([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -0.12], np.eye(3),
+                      total_angle_rad=4 * 2 * math.pi, rate_rad_s=1.2)
+    for s in (0.3, 2.0, 9.0, core.s_end - 0.2):
+        psi, _ = core.angle_at(s)
+        s_h = core.phase_of_angle(psi - math.radians(30.0)) if psi > math.radians(30.0) else 0.0
+        p = core.sample(s_h).pos * 1.3 + np.array([0.0, 0.02, 0.0])  # off the circle, off the plane
+        sd = core.direction_phase(p, s)
+        assert sd == pytest.approx(s_h, abs=1e-6)
+        assert sd <= s
+    ahead = core.sample(2.5).pos
+    assert core.direction_phase(ahead, 2.0) == 2.0
+
+
+def test_default_direction_phase_finds_the_nearest_point_behind():
+    """The sampled search (waypoints): a point just off the path at phase 1.7 gives ≈ 1.7 when the
+    reference is at 2.2; the search never looks ahead of s or further back than its window."""
+    core = _cores()["waypoints"]
+    target = core.sample(1.7)
+    off = np.cross(core.tangent(1.7), [0.0, 0.0, 1.0])
+    p = target.pos + 0.003 * off / np.linalg.norm(off)
+    assert core.direction_phase(p, 2.2) == pytest.approx(1.7, abs=0.01)
+    assert core.direction_phase(p, 1.5) == pytest.approx(1.5, abs=1e-9)  # nearest allowed: s itself
+    far = core.direction_phase(core.sample(0.5).pos, 3.4)  # nearest on the window is its far end
+    assert far == pytest.approx(3.4 - core.near_window_s, abs=1e-9)
+
+
+def test_line_hold_and_stream_keep_the_reference_phase():
+    """Cores whose directions do not depend on the phase return s unchanged."""
+    line = _cores()["line"]
+    assert line.direction_phase([9.0, 9.0, 9.0], 1.2) == 1.2
+    assert HoldCore([0, 0, 0], np.eye(3)).direction_phase([1.0, 0, 0], 0.5) == 0.5

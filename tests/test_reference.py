@@ -176,7 +176,8 @@ def test_replace_with_core_built_from_pose_needs_no_blend():
 
 def test_hand_motion_state_matches_definitions():
     """HandMotionState: e_cond = r_t ⊖ x, e_nom_h = x*(s_nom + h) ⊖ x, e_cond_h = r(s + ρh) ⊖ x,
-    dr_drho_h matches a central difference in ρ of r(s + ρh), tangent = core.tangent(s)."""
+    dr_drho_h matches a central difference in ρ of r(s + ρh), tangent = core.tangent(s_dir) at
+    the hand's own (lagging) place on the path."""
     core = CircleCore([0.3, 0.2, 0.0], [0.2, 0, 1], [0.45, 0.2, 0.05], R_A, total_angle_rad=4.0,
                       rate_rad_s=1.5, keep_orientation=False)
     gen = ReferenceGenerator()
@@ -199,7 +200,8 @@ def test_hand_motion_state_matches_definitions():
     fd = np.r_[(b.pos - a.pos) / (2 * d), rotation_error(b.rot, a.rot) / (2 * d)]
     assert np.allclose(hms.dr_drho_h, fd, atol=1e-8)
     assert np.linalg.norm(hms.dr_drho_h[:3]) > 1e-3  # non-trivial
-    assert np.allclose(hms.tangent, core.tangent(out.s))
+    assert gen.s_dir < out.s - 1e-3  # the hand lags its reference
+    assert np.allclose(hms.tangent, core.tangent(gen.s_dir))
     assert np.allclose(hms.twist, np.arange(6.0)) and np.allclose(hms.wrench_est, -np.arange(6.0))
 
 
@@ -269,3 +271,25 @@ def test_motion_params_decode_from_toml_and_reject_unknown_fields():
         msgspec.toml.decode(b"lead_max = 0.03\n", type=MotionParams)
     with pytest.raises(msgspec.ValidationError):
         msgspec.toml.decode(b"lead_max_m = -1.0\n", type=MotionParams)
+
+
+def test_lead_is_measured_along_the_tangent_at_the_hand():
+    """On a circle, a hand 25° behind its reference: the lead is (r − x)·t at the hand's own angle,
+    the chord's component along the hand's own direction of travel, and the tangent the
+    generator reports (for the contract's directions) is that one too."""
+    core = CircleCore([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -0.12], np.eye(3),
+                      total_angle_rad=2 * np.pi, rate_rad_s=1.0)
+    gen = ReferenceGenerator(MotionParams(lead_max_m=0.5))
+    gen.start(core, 0.0)
+    s_ref = 3.0
+    for k in range(1, int(s_ref / DT) + 1):
+        gen.step(k * DT, 1.0, core.sample(k * DT).pos)  # hand on the reference: the gate stays open
+    out = gen.output
+    psi_ref = core.angle_at(out.s)[0]
+    hand = core.sample(core.phase_of_angle(psi_ref - np.radians(25.0))).pos
+    out2 = gen.step((int(s_ref / DT) + 1) * DT, 1.0, hand)
+    t_hand = core.tangent(core.phase_of_angle(psi_ref - np.radians(25.0)))
+    assert abs(gen.s_dir - core.phase_of_angle(psi_ref - np.radians(25.0))) < 1e-6
+    assert np.isclose(out2.lead_m, (out.target.pos - hand) @ t_hand, atol=1e-9)
+    assert abs(t_hand @ core.tangent(out.s)) < np.cos(np.radians(20.0))  # a different direction
+    assert np.allclose(gen.tangent(), t_hand)

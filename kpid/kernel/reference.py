@@ -11,12 +11,17 @@ Two phases are tracked, both in nominal seconds (see :mod:`kpid.kernel.motion.ba
   [rho_min, 1] and g the *lead gate* in [0, 1]: the conditioned reference r = x*(s) may not
   lead the hand by more than ``lead_max_m``. With ``lead`` the distance between the current
   conditioned reference position and the palm (``lead_measure="distance"``) or its component
-  along the path tangent (``"along_tangent"``: sideways offsets, e.g. a reference pressed into
-  a surface, then do not stall the motion), g = 1 for lead ≤ (1 − f)·lead_max and falls
+  along the path tangent at the hand (``"along_tangent"``: sideways offsets, e.g. a reference
+  pressed into a surface, then do not stall the motion), g = 1 for lead ≤ (1 − f)·lead_max and falls
   smoothly to 0 at lead_max, f = ``lead_soft_fraction``: with x = (lead_max − lead)/(f·lead_max),
   g = x (2 − x) (slope 0 where it leaves 1, so the advance rate has no kink there; finite slope
   at 0, so a held hand's lead settles on lead_max exponentially rather than creeping). The
   phase stops at lead_max, so the lead never exceeds lead_max by more than one step's advance.
+
+The *direction phase* s_dir (``MotionCore.direction_phase``) is the path point nearest the
+palm, at or behind s: the tangent the lead is measured along, and the tangent and normal hint
+the trajectory directions of a contract resolve to (:meth:`ReferenceGenerator.tangent`), are
+taken there, at the hand, not at the reference ahead of it.
 
 Stream cores (:class:`~kpid.kernel.motion.stream.StreamCore`) are wall-clock driven: both
 phases are t − core.t0, ρ and the lead gate do not apply, and ``stale`` is reported.
@@ -168,6 +173,7 @@ class ReferenceGenerator:
         self._t_last = 0.0
         self._s = 0.0
         self._s_nom = 0.0
+        self._s_dir = 0.0
         self._blend: _Blend | None = None
         self._cond_pos: np.ndarray | None = None
         self._cond_rot: np.ndarray | None = None
@@ -202,16 +208,22 @@ class ReferenceGenerator:
         self._need_core()
         return self._cond_pos.copy(), self._cond_rot.copy()
 
+    @property
+    def s_dir(self) -> float:
+        """Direction phase [nominal s]: where the last step evaluated the path's directions and the
+        lead, the path point nearest the hand (``MotionCore.direction_phase``)."""
+        return self._s_dir
+
     def tangent(self) -> np.ndarray | None:
-        """Unit tangent (3,) of the nominal path at the conditioned phase, or None."""
+        """Unit tangent (3,) of the nominal path at the hand (the direction phase), or None."""
         self._need_core()
-        t = self._core.tangent(self._s)
+        t = self._core.tangent(self._s_dir)
         return None if t is None else np.array(t)
 
     def normal_hint(self) -> np.ndarray | None:
-        """The core's preferred normal direction (3,) at the conditioned phase, or None."""
+        """The core's preferred normal direction (3,) at the hand (the direction phase), or None."""
         self._need_core()
-        n = self._core.normal_hint(self._s)
+        n = self._core.normal_hint(self._s_dir)
         return None if n is None else np.array(n)
 
     def _need_core(self) -> None:
@@ -229,7 +241,7 @@ class ReferenceGenerator:
         self._t_last = t
         self._blend = None
         s0 = max(t - core.t0, 0.0) if core.is_stream else 0.0
-        self._s = self._s_nom = s0
+        self._s = self._s_nom = self._s_dir = s0
         smp = core.sample(s0)
         self._cond_pos, self._cond_rot = smp.pos, smp.rot
         self._out = None
@@ -259,7 +271,7 @@ class ReferenceGenerator:
         dz = c[2] - palm_pos[2]
         if self.params.lead_measure == "distance":
             return math.sqrt(dx * dx + dy * dy + dz * dz)
-        tg = self._core.tangent(self._s)
+        tg = self._core.tangent(self._s_dir)
         if tg is None:
             return 0.0
         return max(dx * tg[0] + dy * tg[1] + dz * tg[2], 0.0)
@@ -290,6 +302,7 @@ class ReferenceGenerator:
             dt = 0.0
         self._t_last = t
         rho = p.rho_min if rho < p.rho_min else (1.0 if rho > 1.0 else float(rho))
+        self._s_dir = core.direction_phase(palm_pos, self._s)
         lead = self._lead(palm_pos)
         s_end = core.s_end
         stale = False
@@ -364,7 +377,7 @@ class ReferenceGenerator:
         e_cond = r_t ⊖ x; e_nom_h = x*(min(s_nom + h, s + ρh + nominal_lead_max_s)) ⊖ x;
         e_cond_h = r(s + ρh) ⊖ x;
         dr_drho_h = ∂r(s + ρh)/∂ρ = [dpos_ds · h, omega_ds · h] at s + ρh (0 once that reaches
-        s_end); tangent = core.tangent(s). Phases are clipped to s_end, ρ to [rho_min, 1]; an
+        s_end); tangent = core.tangent(s_dir) (at the hand). Phases are clipped to s_end, ρ to [rho_min, 1]; an
         active replace blend is evaluated at t + h. For a stream both predictions are the
         stream at t + h and dr_drho_h = 0 (ρ does not act on a stream).
         ⊖ is [p_a − p_b, log(R_a R_bᵀ)].
@@ -400,7 +413,7 @@ class ReferenceGenerator:
                 if bl is not None and t_h - bl.t0 < bl.T:
                     om = exp_so3(bl.weight(t_h)[0] * bl.off_w) @ om
                 dr[3:] = om
-        tg = core.tangent(self._s)
+        tg = core.tangent(self._s_dir)
         return HandMotionState(
             e_cond=e_cond,
             e_nom_h=e_nom_h,

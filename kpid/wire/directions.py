@@ -26,8 +26,9 @@ class _DirectionBase(WireStruct, tag_field="kind", kw_only=True):
 
 
 class TangentDirection(_DirectionBase, tag="tangent", kw_only=True):
-    """The trajectory tangent of the spec's hand: the unit direction in which its nominal motion
-    moves at the current phase (1-D). Needs a moving motion (line, circle, waypoints, stream),
+    """The trajectory tangent of the spec's hand: the unit direction in which its nominal path
+    moves at the point of the path nearest the hand (1-D; at the hand, not at the reference
+    leading it). Needs a moving motion (line, circle, waypoints, stream),
     not `hold`. Translational specs only."""
 
 

@@ -16,6 +16,16 @@ stream). Every core offers
 - ``normal_hint(s) -> (3,) | None``: an optional preferred direction normal to the tangent
   (the circle gives its inward radial direction), used to pick a stable basis of the
   tangent's normal subspace.
+- ``direction_phase(pos, s) -> float``: the phase at which the kernel evaluates the
+  trajectory directions (``tangent``, ``tangent_normal``) and the reference lead for a hand at
+  ``pos`` whose conditioned reference is at phase ``s``: the phase of the path point nearest
+  the hand, among the phases at or behind ``s`` (within ``near_window_s``). That is, at the
+  hand rather than at the reference ahead of it: on a curved path the tangent at a reference
+  that leads the hand by a few centimetres is tilted against the direction the hand can
+  actually move in (a crank's handle), and a force along it pushes into the mechanism. The
+  circle has a closed form; cores whose directions do not depend on the phase (line, hold)
+  and the stream (whose phase is time) return ``s``; the default (waypoints) searches the
+  window by sampling and refines by a parabola through the best three samples.
 
 Arrays inside a sample may be shared with the core and are marked read-only; copy before
 modifying.
@@ -93,6 +103,34 @@ class MotionCore(ABC):
     def normal_hint(self, s: float) -> np.ndarray | None:  # noqa: ARG002 - interface default
         """Preferred unit direction normal to the tangent at ``s`` (None: no preference)."""
         return None
+
+    #: How far behind the given phase :meth:`direction_phase` looks [nominal s].
+    near_window_s: ClassVar[float] = 1.0
+    #: Samples of the default :meth:`direction_phase` search.
+    near_samples: ClassVar[int] = 24
+
+    def direction_phase(self, pos, s: float) -> float:
+        """Phase in ``[max(0, s − near_window_s), s]`` (``s`` clamped to [0, s_end]) of the path
+        point nearest ``pos`` (3,) [m, world]: the hand's own place on the path."""
+        hi = min(max(float(s), 0.0), self.s_end)
+        lo = max(0.0, hi - self.near_window_s)
+        if hi - lo <= 0.0:
+            return hi
+        p = np.asarray(pos, dtype=float)
+        n = self.near_samples
+        grid = [lo + (hi - lo) * k / (n - 1) for k in range(n)]
+        d2 = []
+        for sk in grid:
+            e = self.sample(sk).pos - p
+            d2.append(float(e @ e))
+        k = min(range(n), key=d2.__getitem__)
+        if 0 < k < n - 1:  # parabola through the best sample and its neighbours
+            a, b, c = d2[k - 1], d2[k], d2[k + 1]
+            den = a - 2.0 * b + c
+            if den > 0.0:
+                h = grid[1] - grid[0]
+                return min(max(grid[k] + 0.5 * h * (a - c) / den, lo), hi)
+        return grid[k]
 
     def start_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(pos, rot) at s = 0."""

@@ -43,6 +43,23 @@ from kpid.kernel.so3 import hat
 _MIN_RADIUS_M = 1e-4
 
 
+def _ramp_inverse(y: float) -> float:
+    """u in [0, 1] with u³ − u⁴/2 = y (the integral of the smoothstep rate ramp, see
+    :func:`~kpid.kernel.motion.base.smooth_ramp`); y in [0, 1/2]."""
+    if y <= 0.0:
+        return 0.0
+    if y >= 0.5:
+        return 1.0
+    lo, hi = 0.0, 1.0
+    for _ in range(32):  # monotone on [0, 1]: bisection to 2^-32
+        mid = 0.5 * (lo + hi)
+        if mid * mid * mid * (1.0 - 0.5 * mid) < y:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
 class CircleCore(MotionCore):
     """Turn ``start_pos`` about the axis (centre, axis) by ``total_angle_rad`` [rad].
 
@@ -176,6 +193,31 @@ class CircleCore(MotionCore):
         psi, _ = self.angle_at(s)
         t = self._sgn * self._dpos_dpsi(psi)
         return t / math.sqrt(float(t @ t))
+
+    def phase_of_angle(self, phi_abs: float) -> float:
+        """Inverse of :meth:`angle_at`: the phase s at which |ψ| = ``phi_abs`` [rad] (clamped to
+        [0, |total angle|]). The ramps are inverted by bisection (to ~1e-9 s)."""
+        th, Tr, w = abs(self.total_angle), self.ramp_s, self._w_pk
+        phi = min(max(float(phi_abs), 0.0), th)
+        phi_r = 0.5 * w * Tr  # angle covered by one ramp
+        if phi <= phi_r:
+            return Tr * _ramp_inverse(phi / (w * Tr))
+        if phi <= th - phi_r:
+            return Tr + (phi - phi_r) / w
+        return self.s_end - Tr * _ramp_inverse((th - phi) / (w * Tr))
+
+    def direction_phase(self, pos, s: float) -> float:
+        """Phase of the hand's own angle on the circle, at or behind ``s``: the angle of ``pos``
+        about the axis, taken within half a turn behind the angle at ``s`` (a hand ahead of its
+        reference gets ``s``)."""
+        s = min(max(float(s), 0.0), self.s_end)
+        psi_s, _ = self.angle_at(s)
+        rel = np.asarray(pos, dtype=float) - self.foot
+        psi_x = math.atan2(float(rel @ self.v), float(rel @ self.u))
+        behind = math.remainder(self._sgn * (psi_s - psi_x), 2.0 * math.pi)  # in [−π, π]
+        if behind <= 0.0:
+            return s
+        return self.phase_of_angle(abs(psi_s) - behind)
 
     def normal_hint(self, s: float) -> np.ndarray:
         """Inward radial unit vector (towards the axis) at phase s."""

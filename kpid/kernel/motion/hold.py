@@ -23,6 +23,10 @@ class HoldCore(MotionCore):
     def sample(self, s: float) -> MotionSample:  # noqa: ARG002 - constant
         return self._sample
 
+    def direction_phase(self, pos, s: float) -> float:  # noqa: ARG002 - a hold has no path
+        """``s`` (a hold has no path)."""
+        return s
+
     def tangent(self, s: float) -> np.ndarray | None:  # noqa: ARG002 - no path
         return None
 

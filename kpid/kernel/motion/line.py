@@ -94,6 +94,10 @@ class LineCore(MotionCore):
         sl = self._slerp
         return MotionSample(self.p0 + sig * self.d, sl.at(sig), self.d * dsig, sl.w * dsig)
 
+    def direction_phase(self, pos, s: float) -> float:  # noqa: ARG002 - the line's directions do not depend on the phase
+        """``s`` (the line's directions do not depend on the phase)."""
+        return s
+
     def tangent(self, s: float) -> np.ndarray | None:  # noqa: ARG002 - constant direction
         return self._tangent
 

@@ -130,6 +130,10 @@ class StreamCore(MotionCore):
             return MotionSample(pos, rot, self._vel, self._omega)
         return MotionSample(pos, rot, _ZERO3, _ZERO3)
 
+    def direction_phase(self, pos, s: float) -> float:  # noqa: ARG002 - a stream's phase is time; its direction is the streamed motion's
+        """``s`` (a stream's phase is time; its direction is the streamed motion's)."""
+        return s
+
     def tangent(self, s: float) -> np.ndarray | None:
         """Direction of the streamed motion while it moves (None while holding or still)."""
         if self._dt <= 0.0:
