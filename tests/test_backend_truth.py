@@ -155,3 +155,55 @@ def test_backend_runs_menageries_g1_with_position_actuators_and_no_palm_sites():
     be.advance(be.t_ns + be.dt_ns)
     # the position actuators became torque motors: the elbow gets exactly the commanded 2 N·m
     assert be.joint_torque()[18] == pytest.approx(2.0, abs=1e-9)
+
+
+_WELDED_ARM = """
+<mujoco>
+  <option timestep="0.001"/>
+  <worldbody>
+    <body name="post" pos="0.45 0.1 0.9"><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>
+    <body name="robot" pos="0 0 1">
+      <freejoint/>
+      <geom type="box" size="0.1 0.1 0.1" mass="5"/>
+      <body name="upper" pos="0.1 0 0">
+        <joint name="j1" type="hinge" axis="0 0 1"/>
+        <joint name="j2" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.02" mass="0.5"/>
+        <body name="hand" pos="0.2 0 0" euler="0.3 -0.2 0.5">
+          <joint name="j3" type="hinge" axis="1 0 0"/>
+          <geom type="box" size="0.03 0.02 0.01" mass="0.2"/>
+          <site name="palm" pos="0.04 0.01 -0.02"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <equality>
+    <weld name="grip" body1="hand" body2="post" relpose="0.15 -0.1 0.05 0.9 0.1 0.3 0.2" solref="0.01 1"/>
+  </equality>
+</mujoco>
+"""
+
+
+def test_attachment_wrench_closed_form_equals_the_least_squares_solve_on_the_robot_dofs():
+    """The weld's wrench read off the floating base equals J_palmᵀ W = J_efcᵀ f solved on all robot
+    dofs (an off-palm anchor, a relpose, a tilted hand), and the robot pushes −W; 0 once released."""
+    m = mujoco.MjModel.from_xml_string(_WELDED_ARM)
+    d = mujoco.MjData(m)
+    truth = PalmWrenchTruth(m, {"right": "palm"}, m.body("robot").id)
+    d.xfrc_applied[m.body("robot").id] = (3.0, -2.0, 1.0, 0.2, -0.1, 0.3)
+    d.qfrc_applied[6:9] = (0.5, -0.3, 0.2)
+    mujoco.mj_step(m, d, 200)
+    w = truth.equality_wrench(d, "right")
+    assert np.linalg.norm(w[:3]) > 1.0 and np.linalg.norm(w[3:]) > 0.05  # a real load, force and torque
+    # reference: all robot dofs, least squares (the model's free joint is dofs 0..5, arm 6..8)
+    f = np.where(d.efc_type[: d.nefc] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY), d.efc_force[: d.nefc], 0.0)
+    qfrc = np.zeros(m.nv)
+    mujoco.mj_mulJacTVec(m, d, qfrc, f)
+    jac = np.zeros((6, m.nv))
+    mujoco.mj_jacSite(m, d, jac[:3], jac[3:], m.site("palm").id)
+    w_ref, *_ = np.linalg.lstsq(jac.T, qfrc, rcond=None)
+    np.testing.assert_allclose(w, -w_ref, rtol=0, atol=1e-9 * max(1.0, np.abs(w_ref).max()))
+    np.testing.assert_allclose(truth.attachment_wrench(d, (m.equality("grip").id,), m.site("palm").id), w)
+    d.eq_active[m.equality("grip").id] = 0
+    mujoco.mj_step(m, d)
+    np.testing.assert_array_equal(truth.equality_wrench(d, "right"), 0.0)

@@ -11,10 +11,15 @@ site's point**. Two sources, and their sum:
   point (``τ_palm = (p_contact − p_palm) × f + τ_contact``);
 - equality constraints (:meth:`PalmWrenchTruth.equality_wrench`): every active connect/weld with one
   side on the hand and the other side off the robot (an object, a mocap body, the world). Its
-  constraint force ``efc_force`` maps to generalized forces ``J_rowsᵀ f``; on the robot's own degrees of
-  freedom these equal ``J_palmᵀ W_on_hand`` (``J_palm`` the 6×nv palm-point Jacobian, [lin; ang]), which
-  is solved for the wrench; the robot pushes ``−W_on_hand``. This needs no knowledge of MuJoCo's weld
-  frame conventions and is exact for any attachment point.
+  constraint force ``efc_force`` maps to generalized forces ``Q = J_rowsᵀ f``; on the robot's own degrees
+  of freedom these equal ``J_palmᵀ W_on_hand`` (``J_palm`` the 6×nv palm-point Jacobian, [lin; ang]).
+  The six columns of the robot's floating-base (free) joint in ``J_palm`` are always invertible in
+  closed form (translation: identity; rotation about the root origin along the root's axes), so the
+  wrench follows from the base's six entries of ``Q`` alone: ``f = Q_lin``, ``τ_palm = R_root Q_rot −
+  (p_palm − p_root) × f``; the robot pushes ``−W_on_hand``. This needs no knowledge of MuJoCo's weld
+  frame conventions, is exact for any attachment point on the robot and needs no solve (a model
+  without a free root joint falls back to a least-squares solve on all robot dofs).
+  :meth:`PalmWrenchTruth.attachment_wrench` gives it for chosen equalities about any site.
 
 Timing: after ``mj_step`` the contact and constraint forces in ``mjData`` are those computed at the
 start of the last step (they act over the last step), with the kinematics of that instant.
@@ -23,13 +28,11 @@ start of the last step (they act over the last step), with the kinematics of tha
 from __future__ import annotations
 
 import mujoco
-
-_EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 import numpy as np
 
 from kpid.errors import ModelError
 
-
+_EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 _ATTACH_TYPES = (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD))
 _SITE = int(mujoco.mjtObj.mjOBJ_SITE)
 
@@ -53,27 +56,51 @@ class PalmWrenchTruth:
     """
 
     def __init__(self, mj_model, palm_sites: dict[str, str], robot_root_body: int):
-        self._m = mj_model
+        m = self._m = mj_model
         self.palm_site: dict[str, int] = {}
         self._hand_body_mask: dict[str, np.ndarray] = {}
-        robot_bodies = subtree_bodies(mj_model, robot_root_body)
-        self._robot_body_mask = np.zeros(mj_model.nbody, dtype=bool)
+        robot_bodies = subtree_bodies(m, robot_root_body)
+        self._robot_body_mask = np.zeros(m.nbody, dtype=bool)
         self._robot_body_mask[robot_bodies] = True
-        self.robot_dofs = np.flatnonzero(self._robot_body_mask[mj_model.dof_bodyid])
+        self.robot_dofs = np.flatnonzero(self._robot_body_mask[m.dof_bodyid])
+        self._geom_body = m.geom_bodyid
+        self._robot_geom = self._robot_body_mask[m.geom_bodyid]
+        self._hand_geom: dict[str, np.ndarray] = {}
+        self._hand_eqs: dict[str, tuple[int, ...]] = {}
         for hand, site in palm_sites.items():
-            sid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, site)
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
             if sid < 0:
-                names = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_SITE, i) or "" for i in range(mj_model.nsite)]
+                names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) or "" for i in range(m.nsite)]
                 raise ModelError(f"no palm site for the {hand} hand", site, names)
             self.palm_site[hand] = sid
-            mask = np.zeros(mj_model.nbody, dtype=bool)
-            mask[subtree_bodies(mj_model, int(mj_model.site_bodyid[sid]))] = True
+            mask = np.zeros(m.nbody, dtype=bool)
+            mask[subtree_bodies(m, int(m.site_bodyid[sid]))] = True
             self._hand_body_mask[hand] = mask
-        self._geom_body = mj_model.geom_bodyid
+            self._hand_geom[hand] = mask[m.geom_bodyid]
+            self._hand_eqs[hand] = self._attachments(mask)
+        # the robot's floating base: its free joint's dofs (translation world, rotation root axes)
+        self._root_body = int(robot_root_body)
+        free = [j for j in range(m.njnt) if m.jnt_bodyid[j] == robot_root_body and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        self._root_dof = int(m.jnt_dofadr[free[0]]) if free else None
         self._c6 = np.zeros(6)
-        self._jac = np.zeros((6, mj_model.nv))
-        self._qfrc = np.zeros(mj_model.nv)
-        self._mask_f = np.zeros(0)
+        self._jac = np.zeros((6, m.nv))
+        self._qfrc = np.zeros(m.nv)
+        self._f = np.zeros(0)
+
+    def _attachments(self, hand_mask: np.ndarray) -> tuple[int, ...]:
+        """The connect/weld equalities with one side on the hand and the other off the robot."""
+        m, robot_mask = self._m, self._robot_body_mask
+        eqs = []
+        for e in range(m.neq):
+            if int(m.eq_type[e]) not in _ATTACH_TYPES:
+                continue
+            if int(m.eq_objtype[e]) == _SITE:
+                b1, b2 = m.site_bodyid[m.eq_obj1id[e]], m.site_bodyid[m.eq_obj2id[e]]
+            else:
+                b1, b2 = m.eq_obj1id[e], m.eq_obj2id[e]
+            if (hand_mask[b1] and not robot_mask[b2]) or (hand_mask[b2] and not robot_mask[b1]):
+                eqs.append(e)
+        return tuple(eqs)
 
     def _palm_point(self, d, hand: str) -> np.ndarray:
         return d.site_xpos[self.palm_site[hand]]
@@ -85,13 +112,14 @@ class PalmWrenchTruth:
         ncon = d.ncon
         if ncon == 0:
             return out
-        hand_mask = self._hand_body_mask[hand]
-        robot_mask = self._robot_body_mask
+        hand_geom = self._hand_geom[hand]
         geoms = d.contact.geom[:ncon]
-        b1 = self._geom_body[geoms[:, 0]]
-        b2 = self._geom_body[geoms[:, 1]]
-        h1 = hand_mask[b1] & ~robot_mask[b2]
-        h2 = hand_mask[b2] & ~robot_mask[b1]
+        if not hand_geom[geoms].any():  # no contact touches the hand (the usual case)
+            return out
+        robot_geom = self._robot_geom
+        g1, g2 = geoms[:, 0], geoms[:, 1]
+        h1 = hand_geom[g1] & ~robot_geom[g2]
+        h2 = hand_geom[g2] & ~robot_geom[g1]
         active = d.contact.efc_address[:ncon] >= 0
         sel = np.flatnonzero((h1 | h2) & active)
         if sel.size == 0:
@@ -112,44 +140,60 @@ class PalmWrenchTruth:
 
     def equality_wrench(self, d, hand: str) -> np.ndarray:
         """(6,) robot-on-environment wrench of the hand's connect/weld constraints, about the palm point."""
+        return self.attachment_wrench(d, self._hand_eqs[hand], self.palm_site[hand])
+
+    def attachment_wrench(self, d, eqs, site: int, out: np.ndarray | None = None) -> np.ndarray:
+        """(6,) robot-on-environment wrench [N, N·m] of the equality constraints ``eqs`` (ids; inactive
+        ones count 0) on the robot, world frame, torque about site ``site``'s point; into ``out``.
+
+        Over the last physics step (forces and kinematics of its start). See the module docstring.
+        """
         m = self._m
-        out = np.zeros(6)
-        if m.neq == 0 or d.ne == 0:
+        out = np.zeros(6) if out is None else out
+        out[:] = 0.0
+        ne = d.ne
+        if ne == 0 or not eqs:
             return out
-        rows = self._hand_equality_rows(d, hand)
-        if rows.size == 0:
+        ids = d.efc_id[:ne]
+        sel = None
+        for e in eqs:
+            if d.eq_active[e]:
+                hit = ids == e
+                sel = hit if sel is None else (sel | hit)
+        if sel is None:
             return out
-        f = np.zeros(d.nefc)
-        f[rows] = d.efc_force[rows]
+        sel &= d.efc_type[:ne] == _EQ
+        if not sel.any():
+            return out
+        nefc = d.nefc
+        f = self._f
+        if f.shape[0] < nefc:
+            f = self._f = np.zeros(max(nefc, 2 * f.shape[0]))
+        f = f[:nefc]
+        f[:ne] = 0.0
+        np.copyto(f[:ne], d.efc_force[:ne], where=sel)
         qfrc = self._qfrc
         mujoco.mj_mulJacTVec(m, d, qfrc, f)
-        jac = self._jac
-        mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self.palm_site[hand])
-        dofs = self.robot_dofs
-        w_on_hand, *_ = np.linalg.lstsq(jac[:, dofs].T, qfrc[dofs], rcond=None)
-        out[:] = -w_on_hand
+        rd = self._root_dof
+        if rd is None:
+            jac = self._jac
+            mujoco.mj_jacSite(m, d, jac[:3], jac[3:], site)
+            dofs = self.robot_dofs
+            w_on_hand, *_ = np.linalg.lstsq(jac[:, dofs].T, qfrc[dofs], rcond=None)
+            np.negative(w_on_hand, out=out)
+            return out
+        # J_baseᵀ W = Q_base: f = Q_lin; R_rootᵀ (r × f + τ) = Q_rot with r = p_site − p_root
+        fx, fy, fz, ux, uy, uz = qfrc[rd : rd + 6].tolist()
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = d.xmat[self._root_body].tolist()
+        px, py, pz = d.site_xpos[site].tolist()
+        ox, oy, oz = d.xpos[self._root_body].tolist()
+        rx, ry, rz = px - ox, py - oy, pz - oz
+        tx = r00 * ux + r01 * uy + r02 * uz - (ry * fz - rz * fy)
+        ty = r10 * ux + r11 * uy + r12 * uz - (rz * fx - rx * fz)
+        tz = r20 * ux + r21 * uy + r22 * uz - (rx * fy - ry * fx)
+        out[:] = (-fx, -fy, -fz, -tx, -ty, -tz)
         return out
 
     def wrench(self, d, hand: str) -> np.ndarray:
         """Contacts plus equality constraints: the hand's total robot-on-environment wrench."""
         return self.contact_wrench(d, hand) + self.equality_wrench(d, hand)
-
-    def _hand_equality_rows(self, d, hand: str) -> np.ndarray:
-        m = self._m
-        hand_mask = self._hand_body_mask[hand]
-        robot_mask = self._robot_body_mask
-        eqs = []
-        for e in range(m.neq):
-            if not d.eq_active[e] or int(m.eq_type[e]) not in _ATTACH_TYPES:
-                continue
-            if int(m.eq_objtype[e]) == _SITE:
-                b1, b2 = m.site_bodyid[m.eq_obj1id[e]], m.site_bodyid[m.eq_obj2id[e]]
-            else:
-                b1, b2 = m.eq_obj1id[e], m.eq_obj2id[e]
-            if (hand_mask[b1] and not robot_mask[b2]) or (hand_mask[b2] and not robot_mask[b1]):
-                eqs.append(e)
-        if not eqs:
-            return np.zeros(0, dtype=np.intp)
-        nefc = d.nefc
-        is_eq = d.efc_type[:nefc] == _EQ
-        return np.flatnonzero(is_eq & np.isin(d.efc_id[:nefc], eqs))

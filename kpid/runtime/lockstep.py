@@ -127,12 +127,15 @@ class Lockstep:
         self.t_ns = t
 
     def _score_estimator(self) -> None:
-        truth = self.backend.palm_wrench_truth
+        truth, est, errors = self.backend.palm_wrench_truth, self.kernel.wrench, self.force_errors
+        sqrt = math.sqrt  # sqrt(v·v) is np.linalg.norm(v) bit for bit, without its wrapper
         for h in HANDS:
             f_true = truth(h)[:3]
-            if np.linalg.norm(f_true) < 0.5 and np.linalg.norm(self.kernel.wrench[h][:3]) < 0.5:
+            f_est = est[h][:3]
+            if sqrt(f_true.dot(f_true)) < 0.5 and sqrt(f_est.dot(f_est)) < 0.5:
                 continue  # hand in free space: nothing to score
-            self.force_errors.append(float(np.linalg.norm(self.kernel.wrench[h][:3] - f_true)))
+            e = f_est - f_true
+            errors.append(sqrt(e.dot(e)))
 
     def _log(self, t_ns: int, state) -> None:
         from kpid.runtime.records import log_control_tick

@@ -605,26 +605,10 @@ class WinchInstance:
         """(6,) the right palm's robot-on-environment wrench [N, N·m] through the grasp weld over the
         last physics step, world frame, torque about the palm point (0 when the weld is inactive).
 
-        The same quantity as ``PalmWrenchTruth.equality_wrench`` restricted to the grasp weld: its
-        constraint force mapped to generalized forces, solved on the arm's 7 joints for the palm wrench."""
+        ``PalmWrenchTruth.attachment_wrench`` of the grasp weld about ``right_palm``: its constraint
+        force mapped to generalized forces and read off the robot's floating-base dofs (closed form)."""
         ids = self._need_setup()
-        m, d = backend.mj_model, backend.mj_data
-        n = d.nefc
-        out = np.zeros(6)
-        if n == 0 or not d.eq_active[ids.grasp]:
-            return out
-        rows = np.flatnonzero((d.efc_type[:n] == _EQUALITY) & (d.efc_id[:n] == ids.grasp))
-        if rows.size == 0:
-            return out
-        f = np.zeros(n)
-        f[rows] = d.efc_force[rows]
-        qfrc, jac = self._qfrc, self._jac
-        mujoco.mj_mulJacTVec(m, d, qfrc, f)
-        mujoco.mj_jacSite(m, d, jac[:3], jac[3:], ids.palm)
-        J = jac[:, self._arm_dofs]  # (6, 7), full rank away from arm singularities
-        # J^T w = qfrc on the arm joints is consistent (7 equations, 6 unknowns): normal equations
-        out[:] = -np.linalg.solve(J @ J.T, J @ qfrc[self._arm_dofs])
-        return out
+        return backend.truth.attachment_wrench(backend.mj_data, (ids.grasp,), ids.palm, np.zeros(6))
 
     def _grasp_loads(self, backend) -> tuple[float, float, float, float]:
         """(|f|, |f along the handle|, |f across|, |τ across|) of the palm's weld wrench now."""
