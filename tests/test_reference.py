@@ -102,7 +102,7 @@ def test_gate_goes_smoothly_from_one_to_zero():
     assert gen.gate(0.04) == 0.0 and gen.gate(1.0) == 0.0
     g = [gen.gate(x) for x in np.linspace(0.02, 0.04, 201)]
     assert np.all(np.diff(g) <= 0.0) and max(abs(np.diff(g))) < 0.02
-    hard = ReferenceGenerator(MotionParams(lead_soft_fraction=0.0))
+    hard = ReferenceGenerator(MotionParams(lead_max_m=0.05, lead_soft_fraction=0.0))
     assert hard.gate(0.0499) == 1.0 and hard.gate(0.05) == 0.0
 
 

@@ -1,9 +1,9 @@
-"""The winch with the real pipeline, short: KPI turns the crank under load, KPI-fixed stalls.
+"""The winch with the real pipeline: KPI completes four revolutions, KPI-fixed stalls.
 
-The full comparison (10 trials of 65 s per controller) comes from ``kpid eval winch``; this
-checks the behaviour the README reports on one seed over the first 10 s of the contract,
-where the rope takes up the load: measured 1.25 revolutions for KPI and at most 0.35 for
-KPI-fixed, whose reference runs ahead until the hand reverses.
+The full comparison (10 trials of up to 65 s per controller) comes from ``kpid eval winch``;
+this runs one whole KPI trial through ``Lockstep.run_trial`` (the same call ``kpid eval``
+makes), and the first 10 s of the contract for KPI and KPI-fixed on one seed, where the rope
+takes up the load and KPI-fixed's reference runs ahead until the hand reverses.
 """
 
 from __future__ import annotations
@@ -59,3 +59,14 @@ def test_kpi_fixed_stalls_where_kpi_keeps_turning(kpi, kpi_fixed):
     _, revs_fixed = kpi_fixed
     assert max(revs_fixed) < 0.7
     assert revs_kpi[-1] > max(revs_fixed) + 0.5
+
+
+def test_kpi_completes_four_revolutions_in_a_whole_trial():
+    """The issue's result on one seed: success (4 net revolutions with the grasp held) within the
+    trial's time limit, through the stage revisions a Verifier would send."""
+    inst = get_task("winch").instance(SEED)
+    res = Lockstep(CFG, inst, "kpi").run_trial(SEED)
+    assert res.success, res.reason
+    assert res.metrics["max_revolutions"] >= 4.0
+    assert res.metrics["grasp_attached"]
+    assert res.sim_time_s < 1.0 + inst.duration_s

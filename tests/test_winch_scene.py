@@ -366,3 +366,28 @@ def test_turning_backwards_does_not_count_and_a_fallen_robot_fails(task):
     mujoco.mj_kinematics(m, d)
     st = inst.status(be, 1.0)
     assert st.failed and "fell" in st.reason
+
+
+def test_revise_asks_for_the_measured_remainder_of_the_goal_at_most_max_revisions_times(task):
+    """After a stage ends short (crank at 3.95 rev), the revised stage turns the measured remaining
+    0.05 rev on the detector's same circle; revisions stop at MAX_REVISIONS, at the goal, and after
+    a lost grasp."""
+    inst, be, _q = _trial(task, 2)
+    first = inst.contract(be)
+    be.mj_data.qpos[inst._ids.crank_q] = 2 * math.pi * 3.95
+    c = inst.revise(be, 30.0)
+    assert c is not None and c.id == f"{first.id}-r1"
+    mo, m0 = c.motions.right, first.motions.right
+    assert mo.revolutions == pytest.approx(0.05, abs=1e-9)
+    assert mo.centre_m == m0.centre_m and mo.radius_m == m0.radius_m and mo.axis == m0.axis
+    assert [s.name for s in c.specs] == [s.name for s in first.specs]
+    for k in range(2, W.MAX_REVISIONS + 1):
+        assert inst.revise(be, 30.0 + k).id.endswith(f"-r{k}")
+    assert inst.revise(be, 40.0) is None  # out of revisions
+    inst2, be2, _ = _trial(task, 2)
+    be2.mj_data.qpos[inst2._ids.crank_q] = 2 * math.pi * 4.0
+    assert inst2.revise(be2, 30.0) is None  # the goal is met
+    inst3, be3, _ = _trial(task, 2)
+    be3.mj_data.eq_active[inst3._ids.grasp] = 0
+    inst3.status(be3, 5.0)  # notices the released grasp
+    assert inst3.revise(be3, 6.0) is None

@@ -144,21 +144,34 @@ class Lockstep:
 
     # -- a whole trial -------------------------------------------------------------------------------
 
-    def run_trial(self, seed: int, progress: Callable[[float, dict], None] | None = None) -> TrialResult:
-        """Settle and calibrate, apply the task's contract, run to success, failure or the time limit."""
-        k = self.kernel
-        wall0 = time.perf_counter()
-        k.begin_calibration()
-        self.step_to(int(self.settle_s * NS))
-        contract = self.task.contract(self.backend)
-        k.submit(contract)
+    #: After a stage's motion ends, the time [s] the hand gets to settle before the task is asked
+    #: for a revised stage (``task.revise(backend, t_s)``, when the task has one).
+    revise_after_s: float = 0.5
+
+    def _submit(self, contract) -> None:
+        self.kernel.submit(contract)
         if self.log is not None:
             from kpid.wire import encode
 
             self.log.write("/contract", self.t_ns, encode(contract))
+
+    def run_trial(self, seed: int, progress: Callable[[float, dict], None] | None = None) -> TrialResult:
+        """Settle and calibrate, apply the task's contract, run to success, failure or the time limit.
+
+        A task with a ``revise(backend, t_s)`` method is asked for the next stage's contract
+        ``revise_after_s`` after each stage's motion has ended without success (the paper's
+        Verifier/Analyzer loop, scripted by the task); ``None`` ends the revisions."""
+        k = self.kernel
+        wall0 = time.perf_counter()
+        k.begin_calibration()
+        self.step_to(int(self.settle_s * NS))
+        self._submit(self.task.contract(self.backend))
         t_limit = int((self.settle_s + self.task.duration_s) * NS)
         chunk = int(0.1 * NS)
         status = self.task.status(self.backend, self.t_ns * 1e-9)
+        revise = getattr(self.task, "revise", None)
+        t_done: int | None = None  # when the current stage's motion ended
+        self.stages = 1
         while self.t_ns < t_limit:
             self.step_to(min(self.t_ns + chunk, t_limit))
             status = self.task.status(self.backend, self.t_ns * 1e-9)
@@ -166,6 +179,17 @@ class Lockstep:
                 progress(self.t_ns * 1e-9, {"progress": status.progress, **status.metrics})
             if status.success or status.failed:
                 break
+            if revise is not None and k.motion_done():
+                if t_done is None:
+                    t_done = self.t_ns
+                elif self.t_ns - t_done >= int(self.revise_after_s * NS):
+                    nxt = revise(self.backend, self.t_ns * 1e-9)
+                    if nxt is None:
+                        revise = None  # the task has no further stage: run out the clock
+                    else:
+                        self._submit(nxt)
+                        self.stages += 1
+                        t_done = None
         wall = time.perf_counter() - wall0
         sim = self.t_ns * 1e-9
         errs = np.asarray(self.force_errors) if self.force_errors else np.array([np.nan])
@@ -182,6 +206,6 @@ class Lockstep:
             realtime_factor=sim / wall if wall > 0 else math.inf,
             estimator_force_error_mean_n=float(np.mean(errs)),
             estimator_force_error_p95_n=float(np.percentile(errs, 95)),
-            metrics=dict(status.metrics),
+            metrics={**status.metrics, "stages": self.stages},
             params=dict(self.task.params),
         )

@@ -10,7 +10,10 @@ deterministic per seed). The runtime then, per trial:
 3. submits ``inst.contract(backend)`` (the commander's contract, with the trial's estimation errors);
 4. runs at 500 Hz: ``backend.advance(t)``, controller, ``inst.update(backend, t_s)`` (resistance,
    grasp-break checks), ``inst.status(backend, t_s)`` until ``status.success``, ``status.failed`` or
-   ``inst.duration_s`` of simulated time.
+   ``inst.duration_s`` of simulated time;
+5. optionally, when the contract's motion has ended without success, asks ``inst.revise(backend, t_s)``
+   for the next stage's contract (the paper's Verifier/Analyzer revising the remaining motion from
+   fresh observations; a task without ``revise`` runs one stage).
 
 Times are simulated seconds (float), never clock reads. Tasks are deterministic.
 """

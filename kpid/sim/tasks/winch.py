@@ -180,6 +180,8 @@ REVOLUTIONS = 4
 RATE_RAD_S = 1.2
 FORCE_CAP_N = 25.0
 TIMEOUT_S = 60.0
+MAX_REVISIONS = 3  # stage revisions after a motion ends short of the goal (``revise``)
+MIN_REVISION_REVOLUTIONS = 0.002  # a shortfall below this (under 1°) is not worth a stage
 DURATION_S = 65.0
 N_STAGES = 1 + REVOLUTIONS
 
@@ -393,6 +395,7 @@ class WinchInstance:
         self._max_grasp_force = 0.0
         self._wrench = np.zeros(6)
         self._tension = 0.0
+        self._revisions = 0
 
     # -- trial set-up ------------------------------------------------------------------------------------
 
@@ -500,6 +503,25 @@ class WinchInstance:
 
     def contract(self, backend=None):
         """The paper's winch contract for this trial (a validated :class:`kpid.wire.Contract`)."""
+        return self._contract(float(REVOLUTIONS), f"winch-{self.p.seed}")
+
+    def revise(self, backend, t_s: float):  # noqa: ARG002 - time kept for the interface
+        """The next stage's contract once a stage's motion has ended short of the goal, or None.
+
+        The paper's Verifier checks fresh observations against the goal after each stage and the
+        Analyzer revises the remaining motion from the current state. Scripted here: the
+        remaining turn is the goal minus the crank's measured net revolutions; the nominal circle
+        is the detector's same estimate (same errors), started where the hand is. At most
+        ``MAX_REVISIONS`` revisions; none once the goal is met or the grasp is lost."""
+        if self._lost or self._success_t is not None or self._revisions >= MAX_REVISIONS:
+            return None
+        remaining = float(REVOLUTIONS) - self.crank_angle(backend) / _TWO_PI
+        if remaining < MIN_REVISION_REVOLUTIONS:
+            return None
+        self._revisions += 1
+        return self._contract(remaining, f"winch-{self.p.seed}-r{self._revisions}")
+
+    def _contract(self, revolutions: float, contract_id: str):
         from kpid.wire import (
             AxisDirection,
             CircleMotion,
@@ -516,7 +538,7 @@ class WinchInstance:
             centre_m=tuple(float(x) for x in centre),
             axis=tuple(float(x) for x in axis),
             radius_m=float(radius),
-            revolutions=float(REVOLUTIONS),
+            revolutions=float(revolutions),
             rate_rad_s=RATE_RAD_S,
             keep_orientation=True,
             frame="pelvis",
@@ -544,14 +566,14 @@ class WinchInstance:
                 )
             )
         desc = (
-            f"Turn the winch crank {REVOLUTIONS} revolutions clockwise (seen from the robot's right: forward over the top, "
+            f"Turn the winch crank {revolutions:.3g} revolutions clockwise (seen from the robot's right: forward over the top, "
             f"about +y) at a moderate rate with the right hand, which holds the handle. Pivot estimated at "
             f"({centre[0]:.2f}, {centre[1]:.2f}, {centre[2]:.2f}) m in the pelvis frame, handle radius about {radius:.2f} m. "
             f"Track along the handle's path and let the reference slow when the crank resists, cap the radial and axial "
             f"push at {FORCE_CAP_N:g} N, keep the wrist soft."
         )
         c = Contract(
-            id=f"winch-{self.p.seed}",
+            id=contract_id,
             description=desc,
             motions=HandMotions(right=motion),
             specs=specs,
