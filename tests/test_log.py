@@ -301,6 +301,20 @@ def test_same_inputs_give_the_same_bytes(tmp_path):
     assert a.read_bytes() == b.read_bytes()
 
 
+def test_fast_message_path_writes_the_same_bytes_as_mcaps_add_message(tmp_path):
+    """The writer's direct message appender gives byte for byte the file mcap's Writer.add_message
+    gives (records, chunk message indexes, statistics), over several chunks, a rotation and
+    out-of-order log times."""
+    recs = _records(80)
+    recs[5], recs[9] = (recs[5][0], recs[9][1], recs[5][2]), (recs[9][0], recs[5][1], recs[9][2])  # out of order
+    kw = dict(chunk_size_bytes=4096, metadata={"seed": "0"}, rotate_bytes=20_000)
+    fast = _write(tmp_path / "fast.mcap", recs, **kw)
+    slow = _write(tmp_path / "slow.mcap", recs, _fast_path=False, **kw)
+    assert len(fast.files) == len(slow.files) >= 2
+    for a, b in zip(fast.files, slow.files):
+        assert a.read_bytes() == b.read_bytes()
+
+
 def test_chunk_duration_bounds_the_log_time_span_of_each_chunk(tmp_path):
     """With chunk_duration_ns, no chunk spans more than that much log time (plus one record period)."""
     recs = [(LOWSTATE, k * 2_000_000, {"q": [0.0] * 29, "dq": [0.0] * 29, "tau_est": [0.0] * 29}) for k in range(300)]

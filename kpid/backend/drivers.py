@@ -25,11 +25,17 @@ injection) gives no torque.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
 from kpid.backend.lowlevel import N_MOTORS, LowCmd
 from kpid.errors import ModelError
+
+
+_sum = np.add.reduce  # ufunc reductions without the ndarray-method wrappers
+_min = np.minimum.reduce
 
 
 def torque_limits(mj_model, joint_ids: np.ndarray, actuator_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -123,22 +129,20 @@ class MotorDrivers:
         self.tau_hi = np.asarray(tau_hi, dtype=float).copy()
         self.enabled = np.zeros(n, dtype=bool)  # command mode == 1 and command valid
         self.fault = np.zeros(n, dtype=bool)
-        self.q = np.zeros(n)
-        self.dq = np.zeros(n)
-        self.tau = np.zeros(n)
-        self.kp = np.zeros(n)
-        self.kd = np.zeros(n)
+        # the latest command, one (5, n) block: rows q*, dq*, tau, kp, kd (checked and updated in one go)
+        self._cmd = np.zeros((5, n))
+        self.q, self.dq, self.tau, self.kp, self.kd = self._cmd
+        self._gains = self._cmd[3:]  # kp, kd
         self.n_nonfinite = 0
         self._on = np.zeros(n)  # 1.0 where enabled and not faulted
         self._ctrl = np.zeros(n)
-        self._nkp = np.zeros(n)  # -kp * on
-        self._nkd = np.zeros(n)
+        self._ngain = np.zeros((2, n))  # -kp * on, -kd * on
+        self._nkp, self._nkd = self._ngain
         self._tmp = np.zeros(n)
         self._views = _Views(mj_model, mj_data, act) if mj_model is not None else None
 
     def reset(self) -> None:
-        for a in (self.q, self.dq, self.tau, self.kp, self.kd):
-            a[:] = 0.0
+        self._cmd.fill(0.0)
         self.enabled[:] = False
         self.fault[:] = False
         self.n_nonfinite = 0
@@ -150,28 +154,25 @@ class MotorDrivers:
 
     def receive_arrays(self, motors, mode, q, dq, tau, kp, kd) -> None:
         """Like :meth:`receive` from separate arrays (each of the length of ``motors``)."""
-        chk = np.add(q, dq)
-        chk += tau
-        chk += kp
-        chk += kd
-        ok_all = np.isfinite(chk).all() and kp.min() >= 0.0 and kd.min() >= 0.0
-        self.q[motors] = q
-        self.dq[motors] = dq
-        self.tau[motors] = tau
-        self.kp[motors] = kp
-        self.kd[motors] = kd
+        blk = self._cmd[:, motors]  # a view for a slice, a copy for index arrays
+        blk[0] = q
+        blk[1] = dq
+        blk[2] = tau
+        blk[3] = kp
+        blk[4] = kd
         en = np.equal(mode, 1)
+        # fast path: the block's sum is finite only if every entry is (an overflowing sum of finite
+        # entries just takes the exact per-entry path), and kp, kd >= 0 (NaN compares False)
+        ok_all = math.isfinite(_sum(blk, axis=None)) and _min(blk[3:], axis=None) >= 0.0
         if not ok_all:
             with np.errstate(invalid="ignore"):
-                ok = np.isfinite(self.q[motors]) & np.isfinite(self.dq[motors]) & np.isfinite(self.tau[motors])
-                ok &= np.isfinite(self.kp[motors]) & np.isfinite(self.kd[motors])
-                ok &= (np.nan_to_num(self.kp[motors], nan=-1.0) >= 0.0) & (np.nan_to_num(self.kd[motors], nan=-1.0) >= 0.0)
+                ok = np.isfinite(blk).all(axis=0)
+                ok &= (np.nan_to_num(blk[3], nan=-1.0) >= 0.0) & (np.nan_to_num(blk[4], nan=-1.0) >= 0.0)
             self.n_nonfinite += int(np.count_nonzero(~ok & en))
             en &= ok
-            for a in (self.q, self.dq, self.tau, self.kp, self.kd):
-                v = a[motors]
-                v[~ok] = 0.0
-                a[motors] = v
+            blk[:, ~ok] = 0.0
+        if not isinstance(motors, slice):
+            self._cmd[:, motors] = blk
         self.enabled[motors] = en
         self._refresh()
 
@@ -188,10 +189,8 @@ class MotorDrivers:
         np.multiply(self.kd, self.dq, out=self._tmp)
         ctrl += self._tmp
         ctrl *= on
-        np.multiply(self.kp, on, out=self._nkp)
-        self._nkp *= -1.0
-        np.multiply(self.kd, on, out=self._nkd)
-        self._nkd *= -1.0
+        np.multiply(self._gains, on, out=self._ngain)  # kp * on, kd * on (elementwise, both rows)
+        self._ngain *= -1.0
         if self._views is not None:
             self._views.ctrl[:] = ctrl
 

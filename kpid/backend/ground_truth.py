@@ -151,26 +151,19 @@ class PalmWrenchTruth:
         m = self._m
         out = np.zeros(6) if out is None else out
         out[:] = 0.0
-        ne = d.ne
-        if ne == 0 or not eqs:
+        ne = d.ne  # MuJoCo puts the equality rows first: efc rows [0, ne)
+        if ne == 0:
+            return out
+        active = [e for e in eqs if d.eq_active[e]]
+        if not active:
             return out
         ids = d.efc_id[:ne]
-        sel = None
-        for e in eqs:
-            if d.eq_active[e]:
-                hit = ids == e
-                sel = hit if sel is None else (sel | hit)
-        if sel is None:
-            return out
-        sel &= d.efc_type[:ne] == _EQ
-        if not sel.any():
-            return out
+        sel = ids == active[0] if len(active) == 1 else np.isin(ids, active)
         nefc = d.nefc
-        f = self._f
-        if f.shape[0] < nefc:
-            f = self._f = np.zeros(max(nefc, 2 * f.shape[0]))
-        f = f[:nefc]
-        f[:ne] = 0.0
+        if self._f.shape[0] < nefc:
+            self._f = np.zeros(2 * nefc)
+        f = self._f[:nefc]
+        f.fill(0.0)  # every row mj_mulJacTVec reads
         np.copyto(f[:ne], d.efc_force[:ne], where=sel)
         qfrc = self._qfrc
         mujoco.mj_mulJacTVec(m, d, qfrc, f)

@@ -150,8 +150,11 @@ class LowCmd:
     def copy_from(self, other: "LowCmd") -> None:
         """Overwrite this command with ``other`` (no allocation)."""
         self.mode[:] = other.mode
-        for name in _CMD_F64:
-            getattr(self, name)[:] = getattr(other, name)
+        self.q[:] = other.q
+        self.dq[:] = other.dq
+        self.tau[:] = other.tau
+        self.kp[:] = other.kp
+        self.kd[:] = other.kd
         self.mode_pr = int(other.mode_pr)
         self.mode_machine = int(other.mode_machine)
 

@@ -168,6 +168,7 @@ class MujocoBackend:
         self._tau_m = np.zeros(N_MOTORS)
         self._k = np.ones(N_MOTORS)
         self._tracker_cmd = LowCmd()
+        self._cmd_pool: list[LowCmd] = []
         self._ones15 = np.ones(N_TRACKED, dtype=np.uint8)
         self._noise6 = np.zeros(6)
         self._imu_noise = params.imu_gyro_noise_rad_s > 0.0 or params.imu_accel_noise_m_s2 > 0.0
@@ -266,10 +267,14 @@ class MujocoBackend:
         self._check_open()
         if not isinstance(cmd, LowCmd):
             raise BackendError("write_command needs a LowCmd", type(cmd).__name__)
-        for name in ("mode", "q", "dq", "tau", "kp", "kd"):
-            if getattr(cmd, name).shape != (N_MOTORS,):
-                raise BackendError(f"LowCmd.{name} must have shape (29,)", getattr(cmd, name).shape)
-        self._cmd_line.push(int(t_ns) - self._t0, cmd.copy())
+        if not (cmd.mode.shape == cmd.q.shape == cmd.dq.shape == cmd.tau.shape == cmd.kp.shape == cmd.kd.shape == (N_MOTORS,)):
+            for name in ("mode", "q", "dq", "tau", "kp", "kd"):
+                if getattr(cmd, name).shape != (N_MOTORS,):
+                    raise BackendError(f"LowCmd.{name} must have shape (29,)", getattr(cmd, name).shape)
+        pool = self._cmd_pool  # copies the drivers have taken, for reuse (no allocation per command)
+        c = pool.pop() if pool else LowCmd()
+        c.copy_from(cmd)
+        self._cmd_line.push(int(t_ns) - self._t0, c)
 
     def advance(self, t_ns: int) -> None:
         """Simulate up to ``t_ns`` (rounded down to the physics step; earlier times are a no-op)."""
@@ -285,7 +290,9 @@ class MujocoBackend:
             t = self._t
             dirty = False
             if cmd_q and cmd_q[0][0] <= t:
-                self._host_command(self._cmd_line.pop_due(t))
+                c = self._cmd_line.pop_due(t)
+                self._host_command(c)
+                self._cmd_pool.append(c)  # the drivers copied it
                 dirty = True
             if t >= self._next_tracker:
                 if tracker.step(t) and merge_backend:

@@ -23,13 +23,17 @@ into it).
 from __future__ import annotations
 
 import importlib.util
+import io
 import operator
 import os
+import struct
 import time
 from pathlib import Path
 from typing import Any, Mapping
 
 import msgspec
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
@@ -93,6 +97,67 @@ class _Sink:
             self._f.close()
 
 
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
+_MESSAGE_OP = int(Opcode.MESSAGE)
+
+
+class _MessageAppender:
+    """Appends Message records to an mcap ``Writer``'s open chunk: byte for byte what
+    ``Writer.add_message`` writes (record, chunk message index, chunk and file statistics),
+    in one packed header instead of a record object and seven stream writes.
+
+    Built on the mcap 1.x Writer's internals; :meth:`of` returns None when they are not the
+    expected ones (another mcap version), and the caller then uses ``Writer.add_message``.
+    """
+
+    __slots__ = ("_chunk", "_stats", "_chunk_size", "_finalize")
+
+    def __init__(self, chunk, stats, chunk_size: int, finalize):
+        self._chunk, self._stats, self._chunk_size, self._finalize = chunk, stats, chunk_size, finalize
+
+    @classmethod
+    def of(cls, writer: Writer) -> "_MessageAppender | None":
+        try:
+            chunk = writer._Writer__chunk_builder  # type: ignore[attr-defined]
+            stats = writer._Writer__statistics  # type: ignore[attr-defined]
+            chunk_size = writer._Writer__chunk_size  # type: ignore[attr-defined]
+            finalize = writer._Writer__finalize_chunk  # type: ignore[attr-defined]
+            ok = (
+                type(chunk_size) is int
+                and isinstance(chunk.record_writer._buffer, io.BytesIO)
+                and isinstance(chunk.message_indices, dict)
+                and all(hasattr(chunk, a) for a in ("num_messages", "message_start_time", "message_end_time"))
+                and all(hasattr(stats, a) for a in ("message_count", "message_start_time", "message_end_time",
+                                                     "channel_message_counts"))
+            )
+        except AttributeError:
+            return None
+        return cls(chunk, stats, chunk_size, finalize) if ok else None
+
+    def add(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int) -> None:
+        st, cb, t = self._stats, self._chunk, log_time
+        if st.message_count == 0 or t < st.message_start_time:
+            st.message_start_time = t
+        if t > st.message_end_time:
+            st.message_end_time = t
+        st.channel_message_counts[channel_id] += 1
+        st.message_count += 1
+        if cb.num_messages == 0 or t < cb.message_start_time:
+            cb.message_start_time = t
+        if t > cb.message_end_time:
+            cb.message_end_time = t
+        index = cb.message_indices.get(channel_id)
+        if index is None:
+            index = cb.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+        buf = cb.record_writer._buffer  # replaced at every chunk end: look it up each time
+        index.records.append((t, buf.tell()))
+        cb.num_messages += 1
+        buf.write(_MESSAGE_HEAD.pack(_MESSAGE_OP, 22 + len(data), channel_id, sequence, t, publish_time))
+        buf.write(data)
+        if buf.tell() > self._chunk_size:  # Writer.__maybe_finalize_chunk
+            self._finalize()
+
+
 class McapLogWriter:
     """Write kpid log records to MCAP.
 
@@ -129,6 +194,7 @@ class McapLogWriter:
         wall_time_s: float | None = None,
         pid: int | None = None,
         prefix: str = "kpid",
+        _fast_path: bool = True,
     ):
         if compression not in COMPRESSIONS:
             raise LogOptionError("compression", compression, "unknown compression", COMPRESSIONS)
@@ -171,6 +237,7 @@ class McapLogWriter:
         self._sink: _Sink | None = None
         self._channel_ids: dict[str, int] = {}
         self._chunk_t0: int | None = None
+        self._fast_path = _fast_path  # False: every message through mcap's Writer.add_message (tests)
 
         target = Path(path_or_dir)
         if target.is_dir():
@@ -244,6 +311,8 @@ class McapLogWriter:
             self._sink = sink
             for spec in self._registry:
                 self._register_in_file(spec)
+            appender = _MessageAppender.of(writer) if self._fast_path else None
+            self._add_message = appender.add if appender is not None else writer.add_message
         except OSError as exc:
             sink.close()
             raise LogOpenError(path, exc.strerror or str(exc)) from exc
@@ -333,7 +402,7 @@ class McapLogWriter:
         assert sink is not None
         writes_before = sink.writes
         try:
-            writer.add_message(ch, t, data, pt, seq)
+            self._add_message(ch, t, data, pt, seq)
         except Exception as exc:  # noqa: BLE001 - file-system failure: recorded, raised by close()
             self._fail(exc)
             return self._drop(topic, f"writer failed: {exc}")
