@@ -227,3 +227,76 @@ def test_run_refuses_the_viewer_without_a_display_and_a_bad_duration():
     r = subprocess.run([sys.executable, "-m", "kpid", "run", "--duration", "-1"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "--duration" in r.stderr
+
+
+class _FakeSlot:
+    def __init__(self, **ints):
+        self.ints = dict(ints)
+        self.local = self
+        self.written: list[bytes] = []
+
+    def read(self):
+        return None
+
+    def get_int(self, name):
+        return self.ints.get(name, 0)
+
+    def write(self, data):
+        self.written.append(data)
+
+
+class _FakeDemoTask:
+    def __init__(self, n_revisions: int):
+        self.left = n_revisions
+        self.revised_at: list[float] = []
+
+    def contract(self, be):  # noqa: ARG002
+        return "first"
+
+    def revise(self, be, t_s):  # noqa: ARG002
+        if self.left == 0:
+            return None
+        self.left -= 1
+        self.revised_at.append(t_s)
+        return f"revision-{len(self.revised_at)}"
+
+
+def test_demo_stages_publish_the_contract_then_a_revision_after_each_completed_stage(monkeypatch):
+    """The daemon's demo: the first contract once held and calibrated for DEMO_SETTLE_S; after the
+    stage runs (active) and ends (hold again) and DEMO_REVISE_AFTER_S passes, the task's revision;
+    no more once the task has none; a fault ends the demo."""
+    from types import SimpleNamespace
+
+    from kpid.daemon import backend_proc as B
+
+    monkeypatch.setattr("kpid.wire.encode", lambda c: c.encode())
+    imp, wrench, demo_slot = _FakeSlot(mode=L.MODE_CODE["hold"]), _FakeSlot(calibrated=1), _FakeSlot()
+    me = SimpleNamespace(sh=SimpleNamespace(imp=imp, wrench=wrench, demo=demo_slot))
+    me._publish = lambda c, d: B.BackendChild._publish(me, c, d)
+    task, st = _FakeDemoTask(1), B._DemoStages()
+    S = 1_000_000_000
+
+    def at(t_s, mode=None):
+        if mode is not None:
+            imp.ints["mode"] = L.MODE_CODE[mode]
+        B.BackendChild._demo_step(me, st, task, None, int(t_s * S), t_s)
+
+    at(0.0)
+    at(0.5)
+    assert demo_slot.written == []  # not yet held for DEMO_SETTLE_S
+    at(0.0 + B.DEMO_SETTLE_S + 0.01)
+    assert demo_slot.written == [b"first"] and st.phase == "sent"
+    at(1.2, "active")
+    at(5.0, "hold")  # the stage's motion ended
+    at(5.0 + 0.5 * B.DEMO_REVISE_AFTER_S)
+    assert demo_slot.written == [b"first"]
+    at(5.0 + B.DEMO_REVISE_AFTER_S + 0.01)
+    assert demo_slot.written == [b"first", b"revision-1"] and task.revised_at
+    at(6.0, "active")
+    at(9.0, "hold")
+    at(10.0)
+    assert st.done and len(demo_slot.written) == 2  # the task had no further stage
+    st2 = B._DemoStages()
+    imp.ints["mode"] = L.MODE_CODE["fault"]
+    B.BackendChild._demo_step(me, st2, _FakeDemoTask(1), None, 0, 0.0)
+    assert st2.done and len(demo_slot.written) == 2

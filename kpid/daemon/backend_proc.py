@@ -7,7 +7,8 @@ slot, and step the demo task. Damping instead of the host's command when the sup
 ``ctl.damp_override`` (the impedance process died) or when no new command arrived for
 ``safety.stale_loop_s`` (as a robot's own watchdog would). Ground-truth palm wrenches go to the
 log at 100 Hz; the demo task's status to the ``task`` slot at 10 Hz; once the robot has held
-still for a second with the estimator calibrated, the demo task's contract to the ``demo`` slot.
+still for a second with the estimator calibrated, the demo task's contract to the ``demo`` slot, and
+after each stage that ends short of the task's goal, the task's revised stage (``inst.revise``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,17 @@ from kpid.daemon.timing import LoopTimer
 
 ARMS = np.arange(15, 29)
 DEMO_SETTLE_S = 1.0
+DEMO_REVISE_AFTER_S = 0.5  # after a stage ends, before its revision (the lockstep's revise_after_s)
+
+
+class _DemoStages:
+    """Where the demo task's stages stand: wait (for hold + calibration) → sent → running → ended →
+    sent (a revision) … → done."""
+
+    __slots__ = ("phase", "since", "done")
+
+    def __init__(self):
+        self.phase, self.since, self.done = "wait", None, False
 MAX_CATCHUP = 5
 
 
@@ -70,8 +82,7 @@ class BackendChild(Child):
         have_cmd = False
         applied_kind = None  # "host" | "override" | "own"
         override_ns = damping_ns = 0
-        demo_done = inst is None
-        hold_since = 0
+        demo = _DemoStages() if inst is not None else None
         k = 0
         lowcmd = sh.lowcmd
         next_view = 0
@@ -127,8 +138,8 @@ class BackendChild(Child):
                 log.push(TOPIC_ID["/wrench_ground_truth"], now, gt.raw, BIN)
             if inst is not None and k % 50 == 0:
                 self._task_status(inst, be, t_sim)
-            if not demo_done:
-                demo_done, hold_since = self._maybe_demo(inst, be, now, hold_since)
+            if demo is not None and not demo.done and k % 5 == 0:
+                self._demo_step(demo, inst, be, now, t_sim)
             bst["t_ns"][0] = now
             bst["sim_t_ns"][0] = be.t_ns - t0
             bst["override_applied_ns"][0] = override_ns
@@ -166,17 +177,44 @@ class BackendChild(Child):
             "reason": str(getattr(st, "reason", "") or ""), "metrics": metrics,
         }).encode())
 
-    def _maybe_demo(self, inst, be, now: int, hold_since: int) -> tuple[bool, int]:
-        """Once the arms have held for DEMO_SETTLE_S with the estimator calibrated, publish the task's contract."""
-        imp, w = self.sh.imp, self.sh.wrench
+    def _demo_step(self, demo: "_DemoStages", inst, be, now: int, t_sim: float) -> None:
+        """The demo's stages (100 Hz). Once the arms have held for DEMO_SETTLE_S with the estimator
+        calibrated, publish the task's contract; each time a stage's contract has run (active, then
+        back to hold) and DEMO_REVISE_AFTER_S has passed, publish the task's revised stage
+        (``inst.revise``, as ``kpid eval`` does) until it has none. A fault ends the demo."""
+        imp = self.sh.imp
         imp.read()
-        if imp.local.get_int("mode") != L.MODE_CODE["hold"]:
-            return False, 0
-        hold_since = hold_since or now
-        w.read()
-        if now - hold_since < DEMO_SETTLE_S * 1e9 or not w.local.get_int("calibrated"):
-            return False, hold_since
+        mode = imp.local.get_int("mode")
+        if mode == L.MODE_CODE["fault"]:
+            demo.done = True
+            return
+        hold = mode == L.MODE_CODE["hold"]
+        if demo.phase == "wait":
+            if not hold:
+                demo.since = None
+                return
+            if demo.since is None:
+                demo.since = now
+            w = self.sh.wrench
+            w.read()
+            if now - demo.since >= DEMO_SETTLE_S * 1e9 and w.local.get_int("calibrated"):
+                self._publish(inst.contract(be), demo)
+        elif demo.phase == "sent":
+            if mode == L.MODE_CODE["active"]:
+                demo.phase = "running"
+        elif demo.phase == "running":
+            if hold:
+                demo.phase, demo.since = "ended", now
+        elif demo.phase == "ended" and now - demo.since >= DEMO_REVISE_AFTER_S * 1e9:
+            revise = getattr(inst, "revise", None)
+            nxt = revise(be, t_sim) if revise is not None else None
+            if nxt is None:
+                demo.done = True
+            else:
+                self._publish(nxt, demo)
+
+    def _publish(self, contract, demo: "_DemoStages") -> None:
         from kpid.wire import encode
 
-        self.sh.demo.write(encode(inst.contract(be)))
-        return True, hold_since
+        self.sh.demo.write(encode(contract))
+        demo.phase = "sent"
