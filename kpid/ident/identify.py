@@ -1,0 +1,160 @@
+"""Identification end to end: excite the arms, record, compute the model torque, fit.
+
+:func:`identify_on_backend` does it on any backend (see :mod:`kpid.ident.collect`);
+:func:`identify_in_sim` builds the embedded MuJoCo G1 from a configuration first (its
+``[sim]`` section with the chosen ``seed``) — the simulated robot, whose actuator constants are
+drawn from that seed and are never read here: the fit sees only LowState, as on hardware.
+
+The fit (:mod:`kpid.ident.fit`) uses the samples where a joint moves at
+``|q̇| ≥ min_speed_rad_s`` (default 0.1 rad/s = 2 ε): there the friction is fully developed
+(``tanh(q̇/ε) ≥ 0.96``) and the power direction is clear, so η_d, η_b, F_c and F_v are
+identified without the one term no model here captures — stiction, which at standstill holds
+the joint with any friction torque in ``±F_c``. The standstill samples (the excitation's dwells)
+are kept out of the fit and used as a check: ``residual_all_samples_nm`` includes them. At
+standstill the estimator applies ``a = (η_d + 1/η_b)/2``, the mean of the two factors the fit
+found, which is how a gearbox at rest behaves on average.
+
+``velocity_eps_rad_s`` (the speed over which the estimator blends friction and the power
+direction from one side to the other) is the one nonlinear parameter. The fit is repeated for a
+few candidate ε (:data:`EPS_CANDIDATES` and the configured one); since the fitted samples move at
+``|q̇| ≥ 2 ε``-ish, the fits barely differ there, and what tells them apart is how well
+``tanh(q̇/ε)`` describes the slow and still samples — the all-samples residual, reported in
+:attr:`Identification.eps_scan`. The configured ε is kept unless the best candidate lowers that
+residual by more than ``eps_gain`` (default 10 %); ``eps="keep"`` always keeps it, ``eps="best"``
+always takes the best.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import msgspec
+import numpy as np
+
+from kpid.ident.collect import CollectParams, IdentData, collect
+from kpid.ident.dynamics import model_torque
+from kpid.ident.excitation import Excitation, ExcitationParams
+from kpid.ident.fit import ActuatorFit, fit_actuator, fit_input, residual_rms
+from kpid.kernel.estimator import EstimatorParams
+from kpid.kernel.types import HANDS
+
+__all__ = ["Identification", "identify_on_backend", "identify_in_sim", "fit_record", "EPS_CANDIDATES"]
+
+EPS_CANDIDATES: tuple[float, ...] = (0.005, 0.01, 0.02, 0.03, 0.05, 0.1)
+
+
+@dataclass
+class Identification:
+    """Result of an identification.
+
+    ``params``: the configuration's :class:`EstimatorParams` with the identified values;
+    ``fit``: the global fit; ``per_joint``: the per-joint-efficiency fit (diagnostic);
+    ``residual_before_nm`` / ``residual_after_nm``: RMS over the fitted samples under the prior
+    and the identified params; ``residual_all_*``: the same over every sample (standstill
+    included); ``eps_scan``: ε → all-samples RMS of a fit at that ε; ``seconds``, ``n_records``
+    (LowState samples), ``tracking_rms_rad``, ``sim_seed`` (None on hardware).
+    All torques N·m.
+    """
+
+    params: EstimatorParams
+    fit: ActuatorFit
+    per_joint: ActuatorFit
+    residual_before_nm: float
+    residual_after_nm: float
+    residual_all_before_nm: float
+    residual_all_after_nm: float
+    eps_scan: dict[float, float]
+    seconds: float
+    n_records: int
+    tracking_rms_rad: float
+    min_speed_rad_s: float
+    sim_seed: int | None = None
+    data: IdentData | None = field(default=None, repr=False)
+
+
+def fit_record(rm, data: IdentData, prior: EstimatorParams, *, min_speed_rad_s: float = 0.1,
+               eps: str = "auto", eps_gain: float = 0.1, tau_cutoff_hz: float = 5.0,
+               sim_seed: int | None = None, keep_data: bool = False) -> Identification:
+    """Fit a recorded excitation (see the module docstring); ``prior`` is what the estimator has now.
+
+    ``eps``: "auto" (keep the configured ε unless a candidate is better by more than
+    ``eps_gain``), "keep" or "best".
+    """
+    if eps not in ("auto", "keep", "best"):
+        raise ValueError(f"eps: must be 'auto', 'keep' or 'best', got {eps!r}")
+    mt = model_torque(rm, data, tau_cutoff_hz=tau_cutoff_hz)
+    inp = fit_input(rm, data, mt, min_speed_rad_s)
+    scan: dict[float, float] = {}
+    fits: dict[float, ActuatorFit] = {}
+    eps0 = float(prior.velocity_eps_rad_s)
+    for e in sorted(set(EPS_CANDIDATES) | {eps0}):
+        f = fit_actuator(inp, e)
+        fits[e] = f
+        scan[e] = residual_rms(inp, f.estimator_params(prior), all_samples=True)[0]
+    best = min(scan, key=scan.get)
+    if eps == "best" or (eps == "auto" and scan[best] < (1.0 - eps_gain) * scan[eps0]):
+        chosen = best
+    else:
+        chosen = eps0
+    fit = fits[chosen]
+    params = fit.estimator_params(prior)
+    per_joint = fit_actuator(inp, chosen, per_joint=True)
+    return Identification(
+        params=params,
+        fit=fit,
+        per_joint=per_joint,
+        residual_before_nm=residual_rms(inp, prior)[0],
+        residual_after_nm=residual_rms(inp, params)[0],
+        residual_all_before_nm=residual_rms(inp, prior, all_samples=True)[0],
+        residual_all_after_nm=residual_rms(inp, params, all_samples=True)[0],
+        eps_scan=scan,
+        seconds=float(data.t_s[-1] - data.t_s[0]) if len(data) else 0.0,
+        n_records=len(data),
+        tracking_rms_rad=data.tracking_error_rms(rm),
+        min_speed_rad_s=float(min_speed_rad_s),
+        sim_seed=sim_seed,
+        data=data if keep_data else None,
+    )
+
+
+def identify_on_backend(backend, rm, prior: EstimatorParams, *, seconds: float = 60.0,
+                        excitation: ExcitationParams | None = None, collect_params: CollectParams | None = None,
+                        progress=None, **fit_kw) -> Identification:
+    """Check the excitation against ``rm``'s joint limits, run it on ``backend``, fit."""
+    exc = Excitation(excitation)
+    exc.check_limits({h: rm.q_lower_motor[rm.arm_motor_idx[h]] for h in HANDS},
+                     {h: rm.q_upper_motor[rm.arm_motor_idx[h]] for h in HANDS})
+    cp = collect_params if collect_params is not None else CollectParams(seconds=seconds)
+    data = collect(backend, exc, rm, cp, progress=progress)
+    return fit_record(rm, data, prior, **fit_kw)
+
+
+def identify_in_sim(cfg, *, seconds: float = 60.0, seed: int = 1000, rm=None, progress=None,
+                    **fit_kw) -> Identification:
+    """Identify on the embedded MuJoCo G1 of ``cfg`` with simulator seed ``seed`` (plain floor)."""
+    from kpid.backend.mujoco_backend import MujocoBackend
+    from kpid.robot_model import RobotModel
+
+    if not (math.isfinite(seconds) and seconds > 0.0):
+        raise ValueError(f"seconds: must be finite and > 0, got {seconds!r}")
+    rm = rm if rm is not None else RobotModel.from_config(cfg)
+    sim = msgspec.structs.replace(cfg.sim, seed=int(seed))
+    be = MujocoBackend(cfg.model_path(), sim, palms=dict(cfg.model.palms))
+    try:
+        be.reset()
+        body = None
+        if sim.tracker_merge == "host":
+            def body(cmd, _be=be):
+                tc = _be.tracker_command()
+                cmd.mode[:15], cmd.q[:15], cmd.dq[:15] = tc.mode[:15], tc.q[:15], tc.dq[:15]
+                cmd.tau[:15], cmd.kp[:15], cmd.kd[:15] = tc.tau[:15], tc.kp[:15], tc.kd[:15]
+        exc = Excitation(ExcitationParams(seed=int(seed)))
+        exc.check_limits({h: rm.q_lower_motor[rm.arm_motor_idx[h]] for h in HANDS},
+                         {h: rm.q_upper_motor[rm.arm_motor_idx[h]] for h in HANDS})
+        data = collect(be, exc, rm, CollectParams(seconds=seconds, control_hz=cfg.rates.impedance_hz),
+                       body_command=body, progress=progress)
+    finally:
+        be.close()
+    return fit_record(rm, data, cfg.estimator, sim_seed=int(seed), **fit_kw)
+
