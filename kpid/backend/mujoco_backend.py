@@ -99,6 +99,7 @@ class MujocoBackend:
         m, root_name = compose_model(self.model_path, scene, params.physics_hz, palms)
         self.mj_model = m
         self.mj_data = mujoco.MjData(m)
+        self._badqacc = self.mj_data.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # a live view
         self.dt_ns = params.dt_ns
         self._closed = False
 
@@ -324,7 +325,7 @@ class MujocoBackend:
                 if smp is not None:
                     self._state_line.push(t, smp)
                 self._next_sample += self._grid.period_ns
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        if self._badqacc.number > 0:
             self._diverged = True
             raise BackendError("the simulation diverged (MuJoCo reported bad accelerations)", self._t)
 

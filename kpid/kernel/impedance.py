@@ -335,10 +335,10 @@ class ImpedanceStep:
                 # wrench_cmd (0·NaN and inf·0 are NaN; tau·kd is non-finite if either is); the
                 # reference twist, read only with reference_twist_damping, is added.
                 c = out.command[h]
-                dot = np.dot
-                s = dot(c.tau_requested, c.kd) + dot(c.q, c.tau_requested) + dot(out.wrench_cmd[h], self._ones6)
+                tr = c.tau_requested
+                s = tr.dot(c.kd) + c.q.dot(tr) + out.wrench_cmd[h].dot(self._ones6)
                 if not self._vref:
-                    s += dot(t.twist, self._ones6)
+                    s += t.twist.dot(self._ones6)
                 if not math.isfinite(s):
                     return self._fault(kin, f"non-finite input or result ({h})")
         except (ValueError, TypeError, AttributeError, np.linalg.LinAlgError) as exc:
@@ -370,42 +370,43 @@ class ImpedanceStep:
         out.error_clipped[h] = clipped
         Kd = th.damping
         # --- static Cartesian wrench K e + F_ff (+ Kd v_ref), and the full-law wrench
+        # (ndarray.dot is np.dot without the dispatch wrapper: the same product)
         ws = w.w_static
-        np.dot(th.stiffness, e, out=ws)
+        th.stiffness.dot(e, out=ws)
         ws += th.feedforward
         if self._vref:
-            np.dot(Kd, t.twist, out=w.kdv)
+            Kd.dot(t.twist, out=w.kdv)
             ws += w.kdv
-        np.dot(Kd, k.twist, out=w.kdv)
+        Kd.dot(k.twist, out=w.kdv)
         np.subtract(ws, w.kdv, out=out.wrench_cmd[h])
         # --- joint damping D = Jᵀ Kd J + Dq N,  N = I − P,  P = Jᵀ (J Jᵀ + λ² I)⁻¹ J
         D = out.joint_damping[h]
-        np.dot(Kd, J, out=w.kdj)
-        np.dot(JT, w.kdj, out=D)
-        np.dot(J, JT, out=w.jjt)
+        Kd.dot(J, out=w.kdj)
+        JT.dot(w.kdj, out=D)
+        J.dot(JT, out=w.jjt)
         w.jjt += self._lam2_eye6
         P = w.proj
         _solve(w.jjt, J, out=w.x67)
-        np.dot(JT, w.x67, out=P)
+        JT.dot(w.x67, out=P)
         if self._dq != 0.0:
             np.multiply(P, -self._dq, out=w.m77)
             w.m77 += self._dq_eye7
             D += w.m77
         # --- host torque: Jᵀ (K e + F_ff) + τ_g + N Kq (q0 − q)
         tau = cmd.tau_requested
-        np.dot(JT, ws, out=tau)
+        JT.dot(ws, out=tau)
         tau += k.gravity
         if self._kq != 0.0:
             t7 = w.t7
             np.subtract(self.posture[h], k.q, out=t7)
             t7 *= self._kq
-            np.dot(P, t7, out=w.t7b)
+            P.dot(t7, out=w.t7b)
             tau += t7
             tau -= w.t7b
         # --- damping: driver diagonal (split) or all on the host
         kd = cmd.kd
         kdq = w.kdq  # the driver's damping torque is −kd q̇
-        np.dot(D, dq, out=w.t7)
+        D.dot(dq, out=w.t7)
         tau -= w.t7
         if self._split:
             np.maximum(D.diagonal(), 0.0, out=kd)
@@ -430,7 +431,7 @@ class ImpedanceStep:
         np.minimum(cmd.tau, w.hi, out=cmd.tau)
         np.not_equal(cmd.tau, cmd.tau_requested, out=cmd.clamped)
         np.subtract(cmd.tau, kdq, out=self.out.tau_total[h])
-        return bool(cmd.clamped.any())
+        return True in cmd.clamped.tolist()  # any(), without the reduction wrapper
 
     # ------------------------------------------------------------------ fault
     def _fault(self, kin, reason: str) -> ImpedanceOutput:

@@ -63,18 +63,25 @@ def strip_yaw(quat_wxyz) -> np.ndarray:
     world's +x. The input is normalised first; a non-finite or zero input gives NaNs (the
     kinematics then carry NaN and the impedance step falls back to its safe command).
     """
-    w, x, y, z = np.asarray(quat_wxyz, dtype=float).tolist()
+    return np.array(_strip_yaw(*np.asarray(quat_wxyz, dtype=float).tolist()))
+
+
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
+
+
+def _strip_yaw(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """:func:`strip_yaw` on plain floats (the per-tick path)."""
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if not (n > 1e-12 and math.isfinite(n)):
-        return np.full(4, np.nan)
+        return _NAN4
     w, x, y, z = w / n, x / n, y / n, z / n
     psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     c, s = math.cos(0.5 * psi), -math.sin(0.5 * psi)  # q_z(−ψ) = (c, 0, 0, s)
     # (c, 0, 0, s) ⊗ (w, x, y, z)
-    out = np.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])
-    if out[0] < 0.0:
-        out = -out
-    return out
+    ow, ox, oy, oz = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+    if ow < 0.0:
+        return -ow, -ox, -oy, -oz
+    return ow, ox, oy, oz
 
 
 class Kinematics:
@@ -148,14 +155,14 @@ class Kinematics:
         q_motor = np.asarray(q_motor, dtype=float)
         dq_motor = np.asarray(dq_motor, dtype=float)
         if self.remove_base_yaw:
-            bq = strip_yaw(base_quat_wxyz)
+            bw, bx, by, bz = bq = _strip_yaw(*np.asarray(base_quat_wxyz, dtype=float).tolist())
         else:
             bq = np.asarray(base_quat_wxyz, dtype=float)
             bq = bq / math.sqrt(bq @ bq)
+            bw, bx, by, bz = bq.tolist()
         self.base_quat_wxyz[:] = bq
         # pinocchio free-flyer: [x y z | qx qy qz qw]
-        q[3:6] = bq[1:]
-        q[6] = bq[0]
+        q[3:7] = (bx, by, bz, bw)
         if self._q_sl is not None:
             q[self._q_sl] = q_motor
         else:
@@ -185,7 +192,7 @@ class Kinematics:
                 dq_motor.take(self._arm_m_idx[h], out=pk.dq)
             np.dot(pk.jac, pk.dq, out=pk.twist)
         # finite inputs give finite pinocchio results
-        self.valid = math.isfinite(q_motor @ self._ones + dq_motor @ self._ones + bq[0])
+        self.valid = math.isfinite(q_motor.dot(self._ones) + dq_motor.dot(self._ones) + bw)
         return self.palms
 
 

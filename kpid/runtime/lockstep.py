@@ -103,27 +103,32 @@ class Lockstep:
 
     def step_to(self, t_end_ns: int) -> None:
         """Run every loop event up to ``t_end_ns`` (simulated ns)."""
-        be, k, per = self.backend, self.kernel, self.period_ns
+        be, k, task, cmd = self.backend, self.kernel, self.task, self.cmd
+        per = self.period_ns
+        pe, pa, pc = per["estimator"], per["adaptation"], per["control"]
+        t_score = self.settle_s * NS
         t = self.t_ns
         while t <= t_end_ns:
             be.advance(t)
             state = be.read_state()
             if state is not None:
-                if t % per["estimator"] == 0:
-                    k.estimator_tick(state, t * 1e-9)
-                    if t >= self.settle_s * NS:
+                t_s = t * 1e-9
+                if t % pe == 0:
+                    k.estimator_tick(state, t_s)
+                    if t >= t_score:
                         self._score_estimator()
-                if t % per["adaptation"] == 0:
-                    k.adaptation_tick(t * 1e-9)
-                if t % per["control"] == 0:
-                    k.control_tick(state, t * 1e-9, self.cmd)
-                    be.write_command(self.cmd, t)
-                    self.task.update(be, t * 1e-9)
+                if t % pa == 0:
+                    k.adaptation_tick(t_s)
+                if t % pc == 0:
+                    k.control_tick(state, t_s, cmd)
+                    be.write_command(cmd, t)
+                    task.update(be, t_s)
                     if self.log is not None:
                         self._log(t, state)
                     if self.on_tick is not None:
                         self.on_tick(self, t)
-            t = self._next_event(t)
+            # the next multiple of any loop period (as _next_event, without the generator)
+            t = min((t // pe + 1) * pe, (t // pa + 1) * pa, (t // pc + 1) * pc)
         self.t_ns = t
 
     def _score_estimator(self) -> None:
