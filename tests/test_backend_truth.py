@@ -184,10 +184,13 @@ _WELDED_ARM = """
 """
 
 
-def test_attachment_wrench_closed_form_equals_the_least_squares_solve_on_the_robot_dofs():
+@pytest.mark.parametrize("jacobian", ["dense", "sparse"])
+def test_attachment_wrench_closed_form_equals_the_least_squares_solve_on_the_robot_dofs(jacobian):
     """The weld's wrench read off the floating base equals J_palmᵀ W = J_efcᵀ f solved on all robot
-    dofs (an off-palm anchor, a relpose, a tilted hand), and the robot pushes −W; 0 once released."""
-    m = mujoco.MjModel.from_xml_string(_WELDED_ARM)
+    dofs (an off-palm anchor, a relpose, a tilted hand), and the robot pushes −W; 0 once released.
+    Both constraint-Jacobian layouts."""
+    m = mujoco.MjModel.from_xml_string(_WELDED_ARM.replace('<option timestep="0.001"/>', f'<option timestep="0.001" jacobian="{jacobian}"/>'))
+    assert mujoco.mj_isSparse(m) == (jacobian == "sparse")
     d = mujoco.MjData(m)
     truth = PalmWrenchTruth(m, {"right": "palm"}, m.body("robot").id)
     d.xfrc_applied[m.body("robot").id] = (3.0, -2.0, 1.0, 0.2, -0.1, 0.3)

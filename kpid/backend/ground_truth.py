@@ -114,7 +114,7 @@ class PalmWrenchTruth:
             return out
         hand_geom = self._hand_geom[hand]
         geoms = d.contact.geom[:ncon]
-        if not hand_geom[geoms].any():  # no contact touches the hand (the usual case)
+        if not np.count_nonzero(hand_geom[geoms]):  # no contact touches the hand (the usual case)
             return out
         robot_geom = self._robot_geom
         g1, g2 = geoms[:, 0], geoms[:, 1]
@@ -159,15 +159,21 @@ class PalmWrenchTruth:
             return out
         ids = d.efc_id[:ne]
         sel = ids == active[0] if len(active) == 1 else np.isin(ids, active)
-        nefc = d.nefc
-        if self._f.shape[0] < nefc:
-            self._f = np.zeros(2 * nefc)
-        f = self._f[:nefc]
-        f.fill(0.0)  # every row mj_mulJacTVec reads
-        np.copyto(f[:ne], d.efc_force[:ne], where=sel)
-        qfrc = self._qfrc
-        mujoco.mj_mulJacTVec(m, d, qfrc, f)
         rd = self._root_dof
+        if rd is not None and not mujoco.mj_isSparse(m):
+            # dense efc_J (nefc, nv): Q_base = J[rows, base dofs]ᵀ f[rows]
+            f = np.where(sel, d.efc_force[:ne], 0.0)
+            qfrc = f.dot(d.efc_J.reshape(d.nefc, m.nv)[:ne, rd : rd + 6])
+            rd = 0
+        else:
+            nefc = d.nefc
+            if self._f.shape[0] < nefc:
+                self._f = np.zeros(2 * nefc)
+            f = self._f[:nefc]
+            f.fill(0.0)  # every row mj_mulJacTVec reads
+            np.copyto(f[:ne], d.efc_force[:ne], where=sel)
+            qfrc = self._qfrc
+            mujoco.mj_mulJacTVec(m, d, qfrc, f)
         if rd is None:
             jac = self._jac
             mujoco.mj_jacSite(m, d, jac[:3], jac[3:], site)

@@ -27,6 +27,7 @@ from kpid.config import Config
 from kpid.kernel.types import HANDS
 from kpid.robot_model import RobotModel
 from kpid.runtime.kernel import ArmKernel
+from kpid.runtime.records import log_control_tick
 
 NS = 1_000_000_000
 
@@ -143,8 +144,6 @@ class Lockstep:
             errors.append(sqrt(e.dot(e)))
 
     def _log(self, t_ns: int, state) -> None:
-        from kpid.runtime.records import log_control_tick
-
         log_control_tick(self, t_ns, state)
 
     # -- a whole trial -------------------------------------------------------------------------------
