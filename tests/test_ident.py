@@ -311,3 +311,27 @@ def test_sim_config_estimator_is_identified_not_the_defaults():
     assert est.efficiency_drive != EstimatorParams().efficiency_drive
     assert isinstance(est.coulomb_nm, tuple) and len(est.coulomb_nm) == N_ARM
     assert "kpid identify" in default_config_path().read_text()
+
+
+def test_collector_with_host_merged_tracker_keeps_the_stance(rm):
+    """With ``tracker_merge = "host"`` the legs and waist come from the host's LowCmd: the
+    collector's body_command merges the stand-in tracker, so the stance holds while the arms move."""
+    from kpid.backend.mujoco_backend import MujocoBackend
+    from kpid.config import load_config
+    from kpid.ident.collect import CollectParams, collect
+
+    cfg = load_config(None)
+    be = MujocoBackend(cfg.model_path(), msgspec.structs.replace(cfg.sim, tracker_merge="host"),
+                       palms=dict(cfg.model.palms))
+    be.reset()
+
+    def body(cmd):
+        tc = be.tracker_command()
+        for name in ("mode", "q", "dq", "tau", "kp", "kd"):
+            getattr(cmd, name)[:15] = getattr(tc, name)[:15]
+
+    data = collect(be, Excitation(), rm, CollectParams(seconds=3.0, approach_s=1.0, settle_s=0.5), body_command=body)
+    assert np.abs(data.q[:, :15] - data.q[0, :15]).max() < 0.03  # legs and waist: a sway of ~10 mrad
+    assert data.tracking_error_rms(rm) < 0.02
+    arms = np.concatenate([rm.arm_motor_idx[h] for h in HANDS])
+    assert np.abs(data.q[:, arms] - data.q[0, arms]).max() > 0.1  # the arms did move

@@ -120,41 +120,40 @@ def fit_record(rm, data: IdentData, prior: EstimatorParams, *, min_speed_rad_s: 
 
 def identify_on_backend(backend, rm, prior: EstimatorParams, *, seconds: float = 60.0,
                         excitation: ExcitationParams | None = None, collect_params: CollectParams | None = None,
-                        progress=None, **fit_kw) -> Identification:
-    """Check the excitation against ``rm``'s joint limits, run it on ``backend``, fit."""
+                        body_command=None, progress=None, **fit_kw) -> Identification:
+    """Check the excitation against ``rm``'s joint limits, run it on ``backend``
+    (:func:`kpid.ident.collect.collect`), fit (:func:`fit_record`, ``fit_kw`` passed on)."""
+    if not (math.isfinite(seconds) and seconds > 0.0):
+        raise ValueError(f"seconds: must be finite and > 0, got {seconds!r}")
     exc = Excitation(excitation)
     exc.check_limits({h: rm.q_lower_motor[rm.arm_motor_idx[h]] for h in HANDS},
                      {h: rm.q_upper_motor[rm.arm_motor_idx[h]] for h in HANDS})
     cp = collect_params if collect_params is not None else CollectParams(seconds=seconds)
-    data = collect(backend, exc, rm, cp, progress=progress)
+    data = collect(backend, exc, rm, cp, body_command=body_command, progress=progress)
     return fit_record(rm, data, prior, **fit_kw)
 
 
 def identify_in_sim(cfg, *, seconds: float = 60.0, seed: int = 1000, rm=None, progress=None,
                     **fit_kw) -> Identification:
-    """Identify on the embedded MuJoCo G1 of ``cfg`` with simulator seed ``seed`` (plain floor)."""
+    """Identify on the embedded MuJoCo G1 of ``cfg`` with simulator seed ``seed`` (plain floor,
+    default stance; the excitation's phases come from the same seed)."""
     from kpid.backend.mujoco_backend import MujocoBackend
     from kpid.robot_model import RobotModel
 
-    if not (math.isfinite(seconds) and seconds > 0.0):
-        raise ValueError(f"seconds: must be finite and > 0, got {seconds!r}")
     rm = rm if rm is not None else RobotModel.from_config(cfg)
     sim = msgspec.structs.replace(cfg.sim, seed=int(seed))
     be = MujocoBackend(cfg.model_path(), sim, palms=dict(cfg.model.palms))
+    body = None
+    if sim.tracker_merge == "host":  # the host merges the stand-in tracker's legs and waist
+        def body(cmd, _be=be):
+            tc = _be.tracker_command()
+            for name in ("mode", "q", "dq", "tau", "kp", "kd"):
+                getattr(cmd, name)[:15] = getattr(tc, name)[:15]
     try:
         be.reset()
-        body = None
-        if sim.tracker_merge == "host":
-            def body(cmd, _be=be):
-                tc = _be.tracker_command()
-                cmd.mode[:15], cmd.q[:15], cmd.dq[:15] = tc.mode[:15], tc.q[:15], tc.dq[:15]
-                cmd.tau[:15], cmd.kp[:15], cmd.kd[:15] = tc.tau[:15], tc.kp[:15], tc.kd[:15]
-        exc = Excitation(ExcitationParams(seed=int(seed)))
-        exc.check_limits({h: rm.q_lower_motor[rm.arm_motor_idx[h]] for h in HANDS},
-                         {h: rm.q_upper_motor[rm.arm_motor_idx[h]] for h in HANDS})
-        data = collect(be, exc, rm, CollectParams(seconds=seconds, control_hz=cfg.rates.impedance_hz),
-                       body_command=body, progress=progress)
+        return identify_on_backend(
+            be, rm, cfg.estimator, seconds=seconds, excitation=ExcitationParams(seed=int(seed)),
+            collect_params=CollectParams(seconds=seconds, control_hz=cfg.rates.impedance_hz),
+            body_command=body, progress=progress, sim_seed=int(seed), **fit_kw)
     finally:
         be.close()
-    return fit_record(rm, data, cfg.estimator, sim_seed=int(seed), **fit_kw)
-
