@@ -330,3 +330,52 @@ def test_estimator_is_deterministic(rm):
         runs.append([est.step(k, t, DT).copy().wrench["left"] for k, t in seq])
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
+
+
+def _limits(rm):
+    return {h: (rm.q_lower_motor[rm.arm_motor_idx[h]], rm.q_upper_motor[rm.arm_motor_idx[h]]) for h in HANDS}
+
+
+def test_a_joint_on_its_limit_is_left_out_of_the_wrench_solve(rm):
+    """An elbow on its lower limit with an unreported 3 N·m limit torque: without the limits the
+    estimate is off by newtons; with them the elbow's row is weighted 0 and the wrench comes back
+    from the other six joints; away from the limits the result is identical."""
+    lo = rm.q_lower_motor[rm.arm_motor_idx["right"]]
+    q = _q()
+    q[22 + 3] = lo[3]  # right elbow exactly on its limit
+    kin = compute_kinematics(rm, q, np.zeros(29), (1.0, 0.0, 0.0, 0.0))
+    tau = _tau_m(kin, F_TRUE)
+    limit_torque = np.zeros(7)
+    limit_torque[3] = 3.0  # the stop pushes back; the motor does not report it
+    tau["right"] = motor_torque_from_joint(
+        kin["right"].jac.T @ F_TRUE["right"] + kin["right"].gravity + limit_torque, kin["right"].dq, P)
+    plain = WrenchEstimator(P).step(kin, tau, DT).copy()
+    aware = WrenchEstimator(P, joint_limits=_limits(rm)).step(kin, tau, DT).copy()
+    err_plain = np.linalg.norm(plain.wrench["right"][:3] - F_TRUE["right"][:3])
+    err_aware = np.linalg.norm(aware.wrench["right"][:3] - F_TRUE["right"][:3])
+    assert err_plain > 3.0
+    assert err_aware < 1.0  # six joints left, the wrist's three with short levers: regulariser bias
+    np.testing.assert_allclose(aware.wrench["left"], plain.wrench["left"], atol=1e-12)  # left is inside
+
+
+def test_limit_weighting_ramps_in_over_the_margin_and_can_be_turned_off(rm):
+    """Outside the margin the estimate is the unweighted one; inside, it is continuous in the joint
+    position (no jump as a joint approaches its limit); limit_margin_rad = 0 turns it off."""
+    lo = rm.q_lower_motor[rm.arm_motor_idx["right"]]
+    margin = EstimatorParams().limit_margin_rad
+
+    def est(d, limits=True):
+        q = _q()
+        q[22 + 3] = lo[3] + d
+        kin = compute_kinematics(rm, q, np.zeros(29), (1.0, 0.0, 0.0, 0.0))
+        tau = _tau_m(kin, F_TRUE)
+        tau["right"] = tau["right"] + np.array([0, 0, 0, 2.0, 0, 0, 0])
+        e = WrenchEstimator(P, joint_limits=_limits(rm) if limits else None)
+        return e.step(kin, tau, DT).wrench["right"][:3].copy()
+
+    np.testing.assert_allclose(est(margin + 0.01), est(margin + 0.01, limits=False), atol=1e-12)
+    for d in (margin, 0.75 * margin, 0.5 * margin, 0.25 * margin, 0.05 * margin):
+        assert np.linalg.norm(est(d) - est(d - 1e-7)) < 0.01
+    assert np.linalg.norm(est(0.0) - est(0.0, limits=False)) > 1.0  # it does act on the limit
+    off = WrenchEstimator(EstimatorParams(limit_margin_rad=0.0), joint_limits=_limits(rm))
+    assert off._limits is None

@@ -91,7 +91,8 @@ def bench_estimator(cfg, rm, n: int, rng) -> dict:
     qs, dqs = _arm_states(rm, n, rng)
     quat = (0.995, 0.02, 0.05, 0.08)
     kin_obj = Kinematics(rm)
-    est = WrenchEstimator(cfg.estimator)
+    est = WrenchEstimator(cfg.estimator, joint_limits={
+        h: (rm.q_lower_motor[rm.arm_motor_idx[h]], rm.q_upper_motor[rm.arm_motor_idx[h]]) for h in ("left", "right")})
     taus = rng.normal(size=(n, 2, 7))
     perf = time.perf_counter_ns
     ts = np.empty(n, dtype=np.int64)

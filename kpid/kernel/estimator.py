@@ -14,7 +14,7 @@ Per arm joint (7 per hand, G1 motor order), from the drivers' ``tau_est`` = moto
 2. **Friction** ``τ_f = F_c t + F_v q̇`` (the torque the joint loses to friction, along q̇).
 3. **Quasi-static residual** ``τ_r = τ_j − τ_f − τ_g − bias`` (τ_g: gravity torque from the
    kinematics snapshot, the torque that holds the arm still; bias: from calibration).
-4. **Wrench** ``F = argmin ‖Jᵀ F − τ_r‖² + ‖Λ F‖² = (J Jᵀ + Λ²)⁻¹ J τ_r`` with
+4. **Wrench** ``F = argmin ‖W^½ (Jᵀ F − τ_r)‖² + ‖Λ F‖² = (J W Jᵀ + Λ²)⁻¹ J W τ_r`` with
    ``Λ = diag(reg_force·I3, reg_torque·I3)`` (so Λ² = diag(reg_force², …) enters the normal
    equations; reg_force in m, reg_torque dimensionless). With the defaults (1e-3, 1e-2) the
    regularisation bias is < 0.1 N in ordinary G1 arm poses, and the worst noise gain is
@@ -23,6 +23,14 @@ Per arm joint (7 per hand, G1 motor order), from the drivers' ``tau_est`` = moto
    trades that for a bias of a few N in ordinary poses. Its norm parts are clipped to
    ``max_force_n`` / ``max_torque_nm`` (flag ``saturated``), then low-pass filtered
    (first order, ``cutoff_hz``, or a fixed ``ema_alpha``), initialised at the first valid sample.
+
+**Joints at a limit.** A joint pressed against its position limit carries the limit's
+reaction torque, which no actuator reports, so its row of ``Jᵀ F = τ_r`` is wrong by that much
+(measured on the winch: an elbow resting on its limit put 15 N into the palm estimate). With
+the joint limits given to :class:`WrenchEstimator`, each joint's row is weighted by
+``W_i = clip(d_i / limit_margin_rad, 0, 1)²``, d_i its distance to the nearer limit: 1 in the
+interior, 0 on the limit (the remaining six rows still determine the wrench, with the
+regulariser where they do not). ``limit_margin_rad = 0`` (or no limits) keeps W = I.
 
 **Sign convention.** The arm's quasi-static balance is ``τ_net = τ_g − Jᵀ F_ext`` with
 ``F_ext`` the wrench the environment applies to the palm; the estimator returns
@@ -116,6 +124,7 @@ class EstimatorParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_
     cutoff_hz: float = 15.0
     ema_alpha: float | None = None
     bias_samples: int = 200
+    limit_margin_rad: float = 0.05
     max_force_n: float = 200.0
     max_torque_nm: float = 30.0
 
@@ -132,6 +141,7 @@ class EstimatorParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_
             _num("ema_alpha", self.ema_alpha, lo=0.0, hi=1.0, lo_open=True)
         if not isinstance(self.bias_samples, int) or isinstance(self.bias_samples, bool) or self.bias_samples < 1:
             raise ValueError(f"bias_samples: must be an integer >= 1, got {self.bias_samples!r}")
+        _num("limit_margin_rad", self.limit_margin_rad, lo=0.0)
         _num("max_force_n", self.max_force_n, lo=0.0, lo_open=True)
         _num("max_torque_nm", self.max_torque_nm, lo=0.0, lo_open=True)
 
@@ -210,6 +220,8 @@ class _HandWork:
         self.jjt = np.zeros((6, 6))
         self.jr = np.zeros(6)
         self.d6 = np.zeros(6)
+        self.wt = np.zeros(N_ARM)
+        self.jw = np.zeros((6, N_ARM))
         self.bias = np.zeros(N_ARM)
         self.acc = np.zeros(N_ARM)
         self.n_acc = 0
@@ -219,8 +231,20 @@ class _HandWork:
 class WrenchEstimator:
     """Sensorless palm-wrench estimator of both hands (see the module docstring)."""
 
-    def __init__(self, params: EstimatorParams | None = None):
+    def __init__(self, params: EstimatorParams | None = None,
+                 joint_limits: dict[str, tuple[np.ndarray, np.ndarray]] | None = None):
+        """``joint_limits[hand] = (lower (7,), upper (7,))`` [rad], arm joints in G1 order, turns on
+        the down-weighting of joints at their limits (module docstring); None leaves it off."""
         self.params = p = params if params is not None else EstimatorParams()
+        self._limits = None
+        if joint_limits is not None and p.limit_margin_rad > 0.0:
+            self._limits = {}
+            for h in HANDS:
+                lo, hi = (np.asarray(x, dtype=float).reshape(N_ARM) for x in joint_limits[h])
+                if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+                    raise ValueError(f"joint_limits[{h!r}]: need finite lower < upper, got {lo!r}, {hi!r}")
+                self._limits[h] = (lo + p.limit_margin_rad, hi - p.limit_margin_rad)
+            self._inv_margin = 1.0 / p.limit_margin_rad
         self._a, self._b = p.efficiency_coefficients()
         self._inv_eps = 1.0 / float(p.velocity_eps_rad_s)
         self._fc = np.broadcast_to(np.asarray(p.coulomb_nm, dtype=float), (N_ARM,)).copy()
@@ -345,10 +369,21 @@ class WrenchEstimator:
             w.n_acc += 1
         r = out.residual[h]
         np.subtract(r0, w.bias, out=r)
-        # F = (J Jᵀ + Λ²)⁻¹ J τ_r
-        np.dot(J, J.T, out=w.jjt)
+        # F = (J W Jᵀ + Λ²)⁻¹ J W τ_r (W = I unless a joint is within the margin of a limit)
+        Jw = J
+        if self._limits is not None:
+            lo, hi = self._limits[h]
+            q = k.q
+            if (q < lo).any() or (q > hi).any():
+                d = np.minimum(q - lo, hi - q)  # < 0 inside the margin
+                np.multiply(d, self._inv_margin, out=w.wt)
+                w.wt += 1.0
+                np.clip(w.wt, 0.0, 1.0, out=w.wt)
+                w.wt *= w.wt
+                Jw = np.multiply(J, w.wt, out=w.jw)
+        np.dot(Jw, J.T, out=w.jjt)
         w.jjt += self._lam2
-        np.dot(J, r, out=w.jr)
+        np.dot(Jw, r, out=w.jr)
         raw = out.wrench_raw[h]
         _solve1(w.jjt, w.jr, out=raw)
         f0, f1, f2, m0, m1, m2 = raw.tolist()

@@ -82,7 +82,8 @@ class ArmKernel:
         self.kin = Kinematics(rm)
         self.kin_est = Kinematics(rm)
         self.refgen = {h: ReferenceGenerator(motion) for h in HANDS}
-        self.estimator = WrenchEstimator(cfg.estimator)
+        self.estimator = WrenchEstimator(cfg.estimator, joint_limits={
+            h: (rm.q_lower_motor[rm.arm_motor_idx[h]], rm.q_upper_motor[rm.arm_motor_idx[h]]) for h in HANDS})
         self.adaptation = AdaptationStep(cfg.impedance, adapt)
         self.ctx = DirectionContext()
         if self.kpi:
