@@ -173,6 +173,7 @@ class MujocoBackend:
         self._ones15 = np.ones(N_TRACKED, dtype=np.uint8)
         self._noise6 = np.zeros(6)
         self._imu_noise = params.imu_gyro_noise_rad_s > 0.0 or params.imu_accel_noise_m_s2 > 0.0
+        self._imu_noise_std = (float(params.imu_gyro_noise_rad_s), float(params.imu_accel_noise_m_s2))
         self._scratch = mujoco.MjData(m)
         self.reset()
 
@@ -500,12 +501,19 @@ class MujocoBackend:
         fz += bx * ry - by * rx + wx * cy - wy * cx
         if self._imu_identity:
             s.imu_quat_wxyz[:] = (qw, qx, qy, qz)
+            if self._imu_noise:  # reading + std * n, in floats (the same two roundings as in numpy)
+                n6 = self._noise6
+                self._rng.standard_normal(out=n6)
+                n0, n1, n2, n3, n4, n5 = n6.tolist()
+                sg, sa = self._imu_noise_std
+                wx, wy, wz = wx + sg * n0, wy + sg * n1, wz + sg * n2
+                fx, fy, fz = fx + sa * n3, fy + sa * n4, fz + sa * n5
             s.imu_gyro_rad_s[:] = (wx, wy, wz)
             s.imu_accel_m_s2[:] = (fx, fy, fz)
-        else:
-            mujoco.mju_mulQuat(s.imu_quat_wxyz, np.array((qw, qx, qy, qz)), self._imu_q)
-            np.dot(self._imu_rot_t, np.array((wx, wy, wz)), out=s.imu_gyro_rad_s)
-            np.dot(self._imu_rot_t, np.array((fx, fy, fz)), out=s.imu_accel_m_s2)
+            return s
+        mujoco.mju_mulQuat(s.imu_quat_wxyz, np.array((qw, qx, qy, qz)), self._imu_q)
+        np.dot(self._imu_rot_t, np.array((wx, wy, wz)), out=s.imu_gyro_rad_s)
+        np.dot(self._imu_rot_t, np.array((fx, fy, fz)), out=s.imu_accel_m_s2)
         if self._imu_noise:
             n6 = self._noise6
             self._rng.standard_normal(out=n6)
