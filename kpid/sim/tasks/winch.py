@@ -190,7 +190,6 @@ PELVIS_MIN_HEIGHT_M = 0.55
 PELVIS_MAX_TILT_RAD = 0.6
 
 _TWO_PI = 2.0 * math.pi
-_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)  # ints: numpy compares pybind enums element by element
 
 
 def _u(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:
@@ -470,9 +469,6 @@ class WinchInstance:
         d.eq_active[ids.grasp] = 1 if grasp else 0
         self._attached = self._attached_at_start = bool(grasp)
         mujoco.mj_forward(m, d)
-        self._arm_dofs = np.asarray(backend.dof_adr, dtype=np.intp)[np.asarray(_robot_model().arm_motor_idx[HAND])]
-        self._qfrc = np.zeros(m.nv)
-        self._jac = np.zeros((6, m.nv))
 
     def _need_setup(self):
         if self._ids is None:
