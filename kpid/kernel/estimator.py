@@ -243,7 +243,8 @@ class WrenchEstimator:
                 lo, hi = (np.asarray(x, dtype=float).reshape(N_ARM) for x in joint_limits[h])
                 if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
                     raise ValueError(f"joint_limits[{h!r}]: need finite lower < upper, got {lo!r}, {hi!r}")
-                self._limits[h] = (lo + p.limit_margin_rad, hi - p.limit_margin_rad)
+                lo_m, hi_m = lo + p.limit_margin_rad, hi - p.limit_margin_rad
+                self._limits[h] = (lo_m, hi_m, lo_m.tolist(), hi_m.tolist())
             self._inv_margin = 1.0 / p.limit_margin_rad
         self._a, self._b = p.efficiency_coefficients()
         self._inv_eps = 1.0 / float(p.velocity_eps_rad_s)
@@ -372,9 +373,9 @@ class WrenchEstimator:
         # F = (J W Jᵀ + Λ²)⁻¹ J W τ_r (W = I unless a joint is within the margin of a limit)
         Jw = J
         if self._limits is not None:
-            lo, hi = self._limits[h]
+            lo, hi, lo_l, hi_l = self._limits[h]
             q = k.q
-            if (q < lo).any() or (q > hi).any():
+            if any(qi < a or qi > b for qi, a, b in zip(q.tolist(), lo_l, hi_l)):
                 d = np.minimum(q - lo, hi - q)  # < 0 inside the margin
                 np.multiply(d, self._inv_margin, out=w.wt)
                 w.wt += 1.0
