@@ -47,3 +47,18 @@ def test_plot_rejects_a_log_without_reference_records(tmp_path, capsys):
         log.write("/events", 0, {"kind": "fault", "t_ns": 0})
     assert main(["plot", str(p), "-o", str(tmp_path)]) == 1
     assert "no /reference records" in capsys.readouterr().err
+
+
+def test_ground_truth_at_a_lower_rate_is_put_on_the_estimates_times(tmp_path):
+    """The daemon logs ground truth at 100 Hz and estimates at 200 Hz: the series still carries
+    the truth, linearly interpolated onto the estimate's times (so `kpid plot` draws it)."""
+    p = tmp_path / "daemon_like.mcap"
+    with McapLogWriter(p) as log:
+        for k in range(201):  # 1 s at 200 Hz
+            t = k * 5_000_000
+            log.write("/wrench_estimate", t, {"left": [0.0] * 6, "right": [1.0] * 6})
+            if k % 2 == 0:  # 100 Hz, a ramp of 10 N/s on fx
+                log.write("/wrench_ground_truth", t, {"left": [0.0] * 6, "right": [10.0 * t * 1e-9] + [0.0] * 5})
+    s = load_series(p)
+    assert s.wrench_true["right"].shape == s.wrench_est["right"].shape == (201, 6)
+    np.testing.assert_allclose(s.wrench_true["right"][:, 0], 10.0 * s.wrench_t, atol=1e-9)

@@ -348,8 +348,12 @@ class Supervisor:
             m = t.get("metrics", {})
             if "revolutions" in m and m["revolutions"] is not None:
                 parts.append(f"revolutions={m['revolutions']:.2f}")
+                if m.get("max_revolutions") is not None and m["max_revolutions"] > m["revolutions"] + 0.005:
+                    parts.append(f"(max {m['max_revolutions']:.2f})")
             if t.get("success"):
-                parts.append("task=success")
+                parts.append(f"task=success ({t['reason']})" if t.get("reason") else "task=success")
+            elif t.get("failed"):
+                parts.append(f"task=failed ({t.get('reason', '')})")
         if info.get("fault_reason") and self._mode() == "fault":
             parts.append(f"fault: {info['fault_reason']}")
         elif self.failed:

@@ -75,8 +75,17 @@ def load_series(path: str | Path | list) -> LogSeries:
     if west:
         s.wrench_t = np.array([r[0] for r in west])
         s.wrench_est = {h: np.array([r[1 + i] for r in west], dtype=float) for i, h in enumerate(("left", "right"))}
-    if wtrue and len(wtrue) == len(west):
-        s.wrench_true = {h: np.array([r[1 + i] for r in wtrue], dtype=float) for i, h in enumerate(("left", "right"))}
+    if wtrue and west:
+        # the lockstep logs both at 200 Hz; the daemon logs ground truth at 100 Hz: put it on the
+        # estimate's times (linear interpolation, each component)
+        tt = np.array([r[0] for r in wtrue])
+        s.wrench_true = {}
+        for i, h in enumerate(("left", "right")):
+            w = np.array([r[1 + i] for r in wtrue], dtype=float)
+            if len(tt) == len(s.wrench_t) and np.array_equal(tt, s.wrench_t):
+                s.wrench_true[h] = w
+            else:
+                s.wrench_true[h] = np.column_stack([np.interp(s.wrench_t, tt, w[:, j]) for j in range(w.shape[1])])
     if adapt:
         s.adapt_t = np.array([r[0] for r in adapt])
         n = max(len(r[1]) for r in adapt)
