@@ -51,6 +51,23 @@ def test_eval_json_has_the_public_keys(capsys):
     assert 0.0 <= trial["progress"] <= 1.0 and trial["reason"] == "time limit"
 
 
+def test_eval_jobs_gives_the_serial_results_in_seed_order(capsys):
+    """``--jobs 2`` runs the trials in worker processes; every trial is deterministic in its seed,
+    so the JSON equals the serial run's (timings aside)."""
+    args = ["eval", "winch", "--trials", "2", "--seed", "3", "--max-seconds", "0.5", "--json", "--quiet"]
+    outs = []
+    for extra in ([], ["--jobs", "2"]):
+        assert main(args + extra) == 0
+        data = json.loads(capsys.readouterr().out)
+        for t in data["trials"]:
+            for k in ("wall_time_s", "realtime_factor"):
+                t.pop(k)
+        outs.append(data)
+    assert [t["seed"] for t in outs[1]["trials"]] == [3, 4]
+    assert outs[0] == outs[1]
+    assert main(["eval", "winch", "--jobs", "0"]) == 2
+
+
 def test_eval_refuses_a_non_positive_time_cut(capsys):
     assert main(["eval", "winch", "--max-seconds", "0"]) == 2
     assert "--max-seconds must be positive" in capsys.readouterr().err

@@ -7,7 +7,10 @@ noise. ``--json`` prints one JSON object with ``task``, ``controller``, ``succes
 ``estimator_force_error_mean_n``, ``estimator_force_error_p95_n``, ``realtime_factor``, the
 task's metrics such as the winch's ``revolutions``, and the trial's ``params``).
 ``--log FILE.mcap`` writes the run to MCAP (one file per trial when ``--trials`` > 1:
-FILE-0.mcap, FILE-1.mcap, …). A progress line goes to stderr while it runs.
+FILE-0.mcap, FILE-1.mcap, …). A progress line goes to stderr while it runs (with ``--jobs N``
+> 1, one line per finished trial: the trials run in N worker processes, and since each is
+deterministic in its seed the results are the same as a serial run's). Each trial also reports
+``stages``: how many contracts it ran (the task's revisions after a stage ended short).
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--log", metavar="FILE.mcap", help="write the run to MCAP")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run up to N trials at once in worker processes (default 1; results are the same, in seed order)")
     p.add_argument("--max-seconds", type=float, metavar="S",
                    help="cut each trial at S simulated seconds after its contract (default: the task's own limit)")
     p.set_defaults(run=run)
@@ -92,9 +97,51 @@ def run(args: argparse.Namespace) -> int:
     if args.max_seconds is not None and not args.max_seconds > 0:
         print("kpid eval: --max-seconds must be positive", file=sys.stderr)
         return 2
+    if args.jobs < 1:
+        print("kpid eval: --jobs must be >= 1", file=sys.stderr)
+        return 2
     cfg = load_config(args.config)
-    rm = RobotModel.from_config(cfg)
     n = max(1, int(args.trials))
+    if args.jobs > 1 and n > 1:
+        results = _run_parallel(args, n)
+    else:
+        results = _run_serial(args, cfg, RobotModel.from_config(cfg), n)
+    _report(args, results, n)
+    return 0
+
+
+def _trial_line(args, i: int, n: int, res) -> str:
+    return (f"[{args.task} {args.controller}] trial {i + 1}/{n} seed {res.seed}: "
+            f"{'success' if res.success else 'fail'} progress {res.progress:.2f} ({res.reason or 'ok'}) "
+            f"{res.realtime_factor:.1f}x real time")
+
+
+def _worker(job: tuple) -> tuple:
+    """One trial in a worker process: (i, TrialResult)."""
+    from kpid.config import load_config
+
+    config, task, controller, seed, log_path, max_seconds, i = job
+    return i, run_trial(load_config(config), task, controller, seed, log_path, None, max_seconds=max_seconds)
+
+
+def _run_parallel(args, n: int) -> list:
+    """Trials in ``args.jobs`` worker processes (spawned: no state shared with this one); each trial
+    is deterministic in its seed, so the results equal a serial run's."""
+    import multiprocessing as mp
+
+    jobs = [(args.config, args.task, args.controller, args.seed + i,
+             str(_log_path(args.log, i, n)) if args.log else None, args.max_seconds, i) for i in range(n)]
+    results: list = [None] * n
+    with mp.get_context("spawn").Pool(min(args.jobs, n)) as pool:
+        for i, res in pool.imap_unordered(_worker, jobs):
+            res.task = args.task
+            results[i] = res
+            if not args.quiet:
+                print(_trial_line(args, i, n, res), file=sys.stderr, flush=True)
+    return results
+
+
+def _run_serial(args, cfg, rm, n: int) -> list:
     tty = sys.stderr.isatty()
     results = []
     for i in range(n):
@@ -116,9 +163,11 @@ def run(args: argparse.Namespace) -> int:
         results.append(res)
         if not args.quiet:
             end = "\n" if tty else ""
-            print(f"{end}[{args.task} {args.controller}] trial {i + 1}/{n} seed {seed}: "
-                  f"{'success' if res.success else 'fail'} progress {res.progress:.2f} ({res.reason or 'ok'}) "
-                  f"{res.realtime_factor:.1f}x real time", file=sys.stderr, flush=True)
+            print(end + _trial_line(args, i, n, res), file=sys.stderr, flush=True)
+    return results
+
+
+def _report(args, results: list, n: int) -> None:
     ok = sum(r.success for r in results)
     out = {
         "task": args.task,
@@ -140,4 +189,3 @@ def run(args: argparse.Namespace) -> int:
             print(f"  seed {r.seed}: {'success' if r.success else 'fail':7} progress {r.progress:.2f}{revs}  "
                   f"est. force error mean {d['estimator_force_error_mean_n']} N p95 {d['estimator_force_error_p95_n']} N  "
                   f"{r.realtime_factor:.1f}x  {r.reason}")
-    return 0
