@@ -11,6 +11,7 @@ import pytest
 
 from kpid.daemon.ring import Ring
 from kpid.daemon.seqlock import Layout, Record, RecordSlot, SeqlockSlot
+from kpid.daemon import seqlock as sl
 from kpid.daemon.shm import Arena, ShmError, plan_regions, remove_stale
 
 N_WORDS = 2048  # 16 KiB payload: a copy takes long enough for writers to interleave
@@ -84,6 +85,27 @@ def test_seqlock_reader_refuses_a_write_in_progress():
     assert s.read_into(out) == 4 and out.tobytes() == b"BBBBAAAA"
 
 
+def test_checksummed_slot_rejects_a_copy_torn_by_reordered_stores():
+    """What a weakly ordered CPU can show a reader: the counter even and unchanged, but payload
+    bytes that are not the ones published with it. With the checksum (the default off x86) the
+    copy is refused (-1 after the retries) until a consistent one is there; without it (x86,
+    which cannot reorder stores) it would be returned."""
+    for checksum in (True, False):
+        buf = bytearray(SeqlockSlot.size_for(16))
+        s = SeqlockSlot(buf, checksum=checksum)
+        s.write(b"A" * 16)
+        s.payload[:8] = np.frombuffer(b"B" * 8, dtype=np.uint8)  # half of a write seen early
+        s.max_tries = 5
+        out = np.zeros(16, dtype=np.uint8)
+        if checksum:
+            assert s.read_into(out) == -1 and s.read_bytes() == (-1, None)
+            s.write(b"B" * 8 + b"A" * 8)  # the rest arrives: the same bytes, now with their CRC
+            assert s.read_into(out) == 4 and out.tobytes() == b"B" * 8 + b"A" * 8
+        else:
+            assert s.read_into(out) == 2 and out.tobytes() == b"B" * 8 + b"A" * 8  # torn, undetected
+    assert SeqlockSlot(bytearray(64)).checksum == sl.CHECKSUM_DEFAULT
+
+
 def test_layout_record_fields_and_record_slot():
     """Int and float fields share one buffer; a RecordSlot carries a record through shared bytes."""
     lay = Layout([("tick", 1, "i"), ("q", 3, "f"), ("flags", 2, "i")])
@@ -124,9 +146,9 @@ def test_ring_fifo_wraps_and_drops_when_full():
 # ---------------------------------------------------------------------------- two processes
 
 
-def _seq_writer(name: str, regions: dict, seconds: float) -> None:
+def _seq_writer(name: str, regions: dict, seconds: float, checksum: bool = False) -> None:
     a = Arena.attach(name, regions)
-    s = SeqlockSlot(a.buf("slot"))
+    s = SeqlockSlot(a.buf("slot"), checksum=checksum)
     rec = np.zeros(N_WORDS, dtype=np.int64)
     k = 0
     t_end = time.monotonic() + seconds
@@ -151,15 +173,17 @@ def _ring_producer(name: str, regions: dict, n: int) -> None:
     a.array("done", np.int64)[0] = 1
 
 
-def test_seqlock_two_processes_reader_never_sees_a_torn_value():
+@pytest.mark.parametrize("checksum", [False, True], ids=["plain", "checksummed"])
+def test_seqlock_two_processes_reader_never_sees_a_torn_value(checksum):
     """A writer process rewrites a 16 KiB payload (all words = k) as fast as it can; the reader
-    in this process checks that every copy it gets has all words equal and that k never goes back."""
+    in this process checks that every copy it gets has all words equal and that k never goes back
+    (plain, as on x86, and with the CRC the slots carry on weakly ordered CPUs)."""
     regions = {"slot": SeqlockSlot.size_for(N_WORDS * 8), "done": 8}
     a = Arena.create(_name("seqstress"), regions)
     try:
-        s = SeqlockSlot(a.buf("slot"))
+        s = SeqlockSlot(a.buf("slot"), checksum=checksum)
         ctx = mp.get_context("spawn")
-        p = ctx.Process(target=_seq_writer, args=(a.name, regions, 1.5))
+        p = ctx.Process(target=_seq_writer, args=(a.name, regions, 1.5, checksum))
         p.start()
         out = np.zeros(N_WORDS * 8, dtype=np.uint8)
         words = out.view(np.int64)

@@ -7,8 +7,14 @@ counter and keeps the copy only if both reads were the same even number, otherwi
 A reader therefore never returns a torn value, and ``seq // 2`` counts the writes.
 
 Memory ordering: CPython issues the counter and payload stores in program order and x86-64
-keeps stores (and loads) in order (TSO), which is what a seqlock needs. On a weakly ordered CPU
-(aarch64, the G1's Jetson) fences are needed around the payload; see the package notes.
+keeps stores (and loads) in order (TSO), which is what a seqlock needs. A weakly ordered CPU
+(aarch64, e.g. the G1's Jetson) may make the stores visible to another core out of order, and
+Python has no fences to forbid it. There the slot also carries a CRC-32 of the payload, written
+with it before the counter goes even; a reader keeps a copy only if the counter matched *and*
+the copy's CRC equals the one it read, so a torn copy is retried rather than returned
+(undetected with probability 2⁻³²). A copy that is consistent but older than its counter can
+still pass; it is a whole value, and the next read returns the newer one. The checksum is on by
+default off x86 (:data:`CHECKSUM_DEFAULT`) and costs ~1 µs per KB on each side.
 
 :class:`Layout` describes a fixed record of 8-byte fields (int64 or float64 arrays) used as a
 slot payload or a binary log record; :class:`Record` is a local buffer with that layout.
@@ -16,9 +22,15 @@ slot payload or a binary log record; :class:`Record` is a local buffer with that
 
 from __future__ import annotations
 
+import platform
+import zlib
+
 import numpy as np
 
-_HDR = 16  # seq (u64), length (u64)
+_HDR = 24  # seq (u64), length (u64), crc32 of the payload (u64; 0 when the checksum is off)
+
+#: Checksummed slots by default where the CPU may reorder stores (anything but x86).
+CHECKSUM_DEFAULT = platform.machine().lower() not in ("x86_64", "amd64", "i386", "i686", "x86")
 
 
 class Layout:
@@ -81,11 +93,14 @@ class SeqlockSlot:
     def size_for(capacity: int) -> int:
         return _HDR + int(capacity)
 
-    def __init__(self, buf):
+    def __init__(self, buf, checksum: bool | None = None):
+        """``checksum``: carry and check a CRC-32 of the payload (module docstring); None = the
+        platform default. Every process using one slot must agree."""
         n = len(buf) if not isinstance(buf, memoryview) else buf.nbytes
         if n <= _HDR:
             raise ValueError("seqlock buffer too small")
-        self._hdr = np.ndarray((2,), dtype=np.uint64, buffer=buf, offset=0)
+        self.checksum = CHECKSUM_DEFAULT if checksum is None else bool(checksum)
+        self._hdr = np.ndarray((3,), dtype=np.uint64, buffer=buf, offset=0)
         self.capacity = n - _HDR
         self.payload = np.ndarray((self.capacity,), dtype=np.uint8, buffer=buf, offset=_HDR)
         self._s = 0  # writer's copy of the counter (valid in the writing process only)
@@ -106,6 +121,8 @@ class SeqlockSlot:
     def end_write(self, nbytes: int) -> int:
         """Publish the payload's first ``nbytes``; returns the new (even) counter."""
         self._hdr[1] = nbytes
+        if self.checksum:
+            self._hdr[2] = zlib.crc32(self.payload[:nbytes])
         self._s += 1
         self._hdr[0] = self._s
         return self._s
@@ -146,8 +163,9 @@ class SeqlockSlot:
             n = int(hdr[1])
             if n > out.size or n > self.capacity:
                 n = min(out.size, self.capacity)
+            crc = int(hdr[2])
             out[:n] = payload[:n]
-            if int(hdr[0]) == s1:
+            if int(hdr[0]) == s1 and (not self.checksum or zlib.crc32(out[:n]) == crc):
                 return s1
             self.retries += 1
         return -1
@@ -168,8 +186,9 @@ class SeqlockSlot:
                 self.retries += 1
                 continue
             n = min(int(hdr[1]), self.capacity)
+            crc = int(hdr[2])
             data = payload[:n].tobytes()
-            if int(hdr[0]) == s1:
+            if int(hdr[0]) == s1 and (not self.checksum or zlib.crc32(data) == crc):
                 return s1, data
             self.retries += 1
         return -1, None
@@ -178,8 +197,8 @@ class SeqlockSlot:
 class RecordSlot:
     """A seqlock slot carrying one :class:`Layout` record, with a local buffer for each side."""
 
-    def __init__(self, buf, layout: Layout):
-        self.slot = SeqlockSlot(buf)
+    def __init__(self, buf, layout: Layout, checksum: bool | None = None):
+        self.slot = SeqlockSlot(buf, checksum)
         if self.slot.capacity < layout.nbytes:
             raise ValueError(f"slot of {self.slot.capacity} bytes is too small for {layout.nbytes}")
         self.layout = layout
