@@ -441,7 +441,7 @@ def test_cli_status_table_and_json(fake):
     text = out(p)
     assert f"robot     {fake.robot}" in text and "mode      idle" in text and "backend   mujoco" in text
     impedance = next(line for line in text.splitlines() if line.startswith("impedance"))
-    assert impedance.split() == ["impedance", "500.0", "499.9", "26150", "0", "88", "151", "402"]
+    assert impedance.split() == ["impedance", "500.0", "499.9", "26150", "0", "0", "88", "151", "402", "131", "1650", "1210"]
     assert "versions  kpid 0.1.0" in text
     p = kpid("status", "--json", *at(fake))
     assert p.returncode == 0 and json.loads(out(p))["robot"] == fake.robot

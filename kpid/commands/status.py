@@ -1,6 +1,6 @@
 """``kpid status``: ask the running daemon how it is (``kpi/<robot>/status``) and print a table:
 mode, robot, backend, model, contract, uptime, log file, per loop the target and measured rate
-[Hz], deadline misses and step cost p50/p99/max [µs], and versions. ``--json`` prints the Status
+[Hz], deadline misses, stalls, step cost p50/p99/max, wake-up lateness p99 and slack p1/min [µs], and versions. ``--json`` prints the Status
 message instead. Exit status 0 = answered, 1 = no daemon answering.
 """
 
@@ -42,14 +42,15 @@ def format_status(st) -> str:
         w = max(10, *(len(n) + 2 for n in st.loops))
         lines.append("")
         lines.append(
-            f"{'loop':<{w}}{'target Hz':>10}{'actual Hz':>11}{'ticks':>10}{'misses':>8}"
-            f"{'p50 µs':>9}{'p99 µs':>9}{'max µs':>9}"
+            f"{'loop':<{w}}{'target Hz':>10}{'actual Hz':>11}{'ticks':>10}{'misses':>8}{'stalls':>8}"
+            f"{'p50 µs':>9}{'p99 µs':>9}{'max µs':>9}{'late p99':>10}{'slack p1':>10}{'min':>8}"
         )
         for name, lp in st.loops.items():
             c = lp.step_cost
             lines.append(
                 f"{name:<{w}}{lp.target_rate_hz:>10.1f}{lp.rate_hz:>11.1f}{lp.ticks:>10d}{lp.deadline_misses:>8d}"
-                f"{c.p50_us:>9.0f}{c.p99_us:>9.0f}{c.max_us:>9.0f}"
+                f"{lp.stalls:>8d}{c.p50_us:>9.0f}{c.p99_us:>9.0f}{c.max_us:>9.0f}{lp.lateness_p99_us:>10.0f}"
+                f"{lp.slack.p1_us:>10.0f}{lp.slack.min_us:>8.0f}"
             )
     if st.versions:
         lines.append("")

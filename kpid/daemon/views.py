@@ -17,6 +17,7 @@ from kpid.wire import (
     HandStates,
     InteractionState,
     LoopStatus,
+    Slack,
     SpecState,
     Status,
     StepCost,
@@ -118,15 +119,24 @@ class RateMeter:
 
 def loop_status(block, target_hz: float, rate_hz: float) -> LoopStatus:
     tv = T.TimingView(block)
-    dur, _late = tv.recent()
+    dur, late = tv.recent()
+    late_p99 = 0.0
+    slack = Slack()
     if dur.size:
         us = dur * 1e-3
         cost = StepCost(mean_us=float(us.mean()), p50_us=float(np.percentile(us, 50)),
                         p99_us=float(np.percentile(us, 99)), max_us=float(us.max()))
+        n = min(dur.size, late.size)
+        if n:
+            late_us = late[:n] * 1e-3
+            late_p99 = float(np.percentile(late_us, 99))
+            sl = tv.period_ns * 1e-3 - late_us - us[:n]  # deadline = release + period
+            slack = Slack(min_us=float(sl.min()), p1_us=float(np.percentile(sl, 1)), p50_us=float(np.percentile(sl, 50)))
     else:
         cost = StepCost()
     return LoopStatus(target_rate_hz=float(target_hz), rate_hz=float(rate_hz), ticks=tv.ticks,
-                      deadline_misses=tv.misses, step_cost=cost)
+                      deadline_misses=tv.misses, step_cost=cost, stalls=tv.stalls, lateness_p99_us=late_p99,
+                      slack=slack)
 
 
 def versions() -> dict[str, str]:

@@ -36,7 +36,7 @@ from kpid.wire.reference import Reference
 from kpid.wire.reply import FieldError, SubmitReply
 from kpid.wire.schema import generate_schemas
 from kpid.wire.state import AdaptationState, HandState, HandStates, InteractionState, SpecState
-from kpid.wire.status import LoopStatus, Status, StepCost
+from kpid.wire.status import LoopStatus, Slack, Status, StepCost
 from kpid.wire.validate import (
     accept_contract,
     check_contract,
@@ -92,6 +92,7 @@ __all__ = [
     "SpecState",
     "Status",
     "StepCost",
+    "Slack",
     "StreamMotion",
     "SubmitReply",
     "TangentDirection",

@@ -19,6 +19,15 @@ class StepCost(WireStruct, kw_only=True):
     max_us: Annotated[float, msgspec.Meta(description="Longest step time [µs].", examples=[310.0])] = 0.0
 
 
+class Slack(WireStruct, kw_only=True):
+    """Time left to the deadline when a tick ended [µs], over a recent window (negative: late).
+    The deadline of the tick released at r is r + one period."""
+
+    min_us: Annotated[float, msgspec.Meta(description="Least slack [µs] (negative: a deadline miss).", examples=[1210.0])] = 0.0
+    p1_us: Annotated[float, msgspec.Meta(description="1st percentile of slack [µs]: 99 % of ticks had more.", examples=[1650.0])] = 0.0
+    p50_us: Annotated[float, msgspec.Meta(description="Median slack [µs].", examples=[1860.0])] = 0.0
+
+
 class LoopStatus(WireStruct, kw_only=True):
     """Timing of one loop (impedance, estimator, adaptation, gateway, backend, logger)."""
 
@@ -30,6 +39,15 @@ class LoopStatus(WireStruct, kw_only=True):
     ] = 0
     step_cost: Annotated[StepCost, msgspec.Meta(description="Step time statistics.")] = msgspec.field(
         default_factory=StepCost
+    )
+    stalls: Annotated[
+        int, msgspec.Meta(description="Releases skipped because the loop woke after the next one was due, since start.", examples=[0])
+    ] = 0
+    lateness_p99_us: Annotated[
+        float, msgspec.Meta(description="99th percentile of the wake-up delay after a release [µs], recent window.", examples=[130.0])
+    ] = 0.0
+    slack: Annotated[Slack, msgspec.Meta(description="Time left to the deadline at the end of a tick.")] = msgspec.field(
+        default_factory=Slack
     )
 
 
