@@ -20,7 +20,7 @@ def test_version_and_help_from_python_dash_m():
     out = _run("--version")
     assert out.returncode == 0 and out.stdout.strip() == f"kpid {__version__}"
     helped = _run("--help")
-    for cmd in ("run", "model", "eval", "bench", "plot", "send", "state", "status", "mode"):
+    for cmd in ("run", "model", "eval", "bench", "identify", "plot", "replay", "send", "state", "status", "mode"):
         assert cmd in helped.stdout
 
 

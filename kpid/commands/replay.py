@@ -1,0 +1,80 @@
+"""``kpid replay LOG.mcap [LOG2.mcap …]``: put a recorded run back on Zenoh (see :mod:`kpid.replay`).
+
+The replay takes the daemon's place: by default it listens where the configured daemon would
+(``[zenoh].config_file``, ``tcp/127.0.0.1:7447``), so ``kpid state`` and ``kpid status`` work
+against it unchanged; ``--listen ENDPOINT`` puts it elsewhere (e.g. beside a running daemon).
+Several files are the parts of one rotated log, in order. ``--speed`` scales time (2 = twice as
+fast, 0 = as fast as possible), ``--loop`` starts again at the end until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="publish a recorded log's state and events on Zenoh, as the daemon did")
+    p.add_argument("logs", nargs="+", help="MCAP log file(s) (the parts of one rotated log, in order)")
+    p.add_argument("--config", help="kpid configuration TOML (default: configs/sim.toml): robot name and Zenoh config")
+    p.add_argument("--robot", help="robot name, the key prefix kpi/<robot> (default: the config's `robot`)")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on (repeatable; default: the config's, where the daemon listens)")
+    p.add_argument("--speed", type=float, default=1.0, help="time scale (default 1 = as recorded; 0 = as fast as possible)")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    p.add_argument("--quiet", action="store_true", help="no summary line")
+    p.set_defaults(run=run)
+
+
+def router_config(listen: list[str]):
+    """A router listening on ``listen`` only, scouting off."""
+    import zenoh
+
+    zc = zenoh.Config()
+    zc.insert_json5("mode", json.dumps("router"))
+    zc.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    zc.insert_json5("scouting/multicast/enabled", "false")
+    zc.insert_json5("scouting/gossip/enabled", "false")
+    return zc
+
+
+def run(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from kpid.config import load_config
+    from kpid.errors import KpidError
+    from kpid.replay import Replayer
+    from kpid.wire.keys import Keys, check_robot_name
+
+    if not args.speed >= 0.0:
+        print("kpid replay: --speed must be >= 0", file=sys.stderr)
+        return 2
+    for p in args.logs:
+        if not Path(p).is_file():
+            print(f"kpid replay: no such log file: {p}", file=sys.stderr)
+            return 2
+    cfg = load_config(args.config)
+    robot = check_robot_name(args.robot or cfg.robot)
+    where = ", ".join(args.listen) if args.listen else str(cfg.zenoh_config_path())
+    try:
+        conf = router_config(args.listen) if args.listen else zenoh.Config.from_file(str(cfg.zenoh_config_path()))
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise KpidError(f"cannot listen ({where}): {exc} — is a daemon running there? use --listen") from None
+    rp = Replayer(session, Keys.for_robot(robot), args.logs, speed=args.speed)
+    try:
+        while True:
+            counts = rp.play()
+            if not args.quiet:
+                print(f"kpid replay: published {counts['/interaction_state']} state and {counts['/events']} event "
+                      f"messages on kpi/{robot} ({where})", file=sys.stderr, flush=True)
+            if not args.loop or sum(counts.values()) == 0:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rp.close()
+        session.close()
+    return 0
