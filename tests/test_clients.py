@@ -493,3 +493,36 @@ def test_hello_example_submits_and_prints_the_phase(fake):
     assert lines[0] == "accepted winch-1"
     assert len(lines) == 13 and all("phase   3.10 s" in line for line in lines[1:])
     assert [json.loads(c) for c in fake.submitted] == [json.loads(WINCH)]
+
+
+def test_teleop_anchors_at_the_measured_palms_submits_a_stream_contract_and_moves_targets_by_keys(client, fake):
+    """kpid_client.teleop: the contract (both hands streamed, validated and accepted by kpid's own
+    acceptance code in the fake), targets start at the measured palms (world frame, their
+    orientation), a key moves the selected hand by step_m, the offset is capped, and q quits."""
+    from kpid_client.teleop import Teleop, TeleopError, teleop_contract
+
+    tele = Teleop(client, step_m=0.02, rate_hz=100.0, max_offset_m=0.05)
+    tele.start()
+    assert wait_for(lambda: len(fake.submitted) == 1)
+    sub = json.loads(fake.submitted[0])
+    assert sub["motions"]["left"]["type"] == sub["motions"]["right"]["type"] == "stream"
+    first = {k.rsplit("/", 1)[1]: decode_reference(d) for k, d in fake.references[:2]}
+    right0 = STATE["hands"]["right"]["palm_pos_m"]
+    assert first["right"].frame == "world" and list(first["right"].pos_m) == pytest.approx(right0)
+    assert list(first["right"].quat_wxyz) == pytest.approx(STATE["hands"]["right"]["palm_quat_wxyz"], abs=1e-4)
+    n0 = len(fake.references)
+    tele.run(keys=["w", "w", "w", "w", "1", "r", "q"])  # right +x four times (capped at 5 cm), left +z
+    assert wait_for(lambda: len(fake.references) >= n0 + 12)
+    last = {}
+    for k, d in fake.references:
+        last[k.rsplit("/", 1)[1]] = decode_reference(d)
+    assert last["right"].pos_m[0] == pytest.approx(right0[0] + 0.05)  # 4 × 2 cm capped at 5 cm
+    assert last["left"].pos_m[2] == pytest.approx(STATE["hands"]["left"]["palm_pos_m"][2] + 0.02)
+    c = teleop_contract(["right"])
+    assert c["motions"]["left"] is None and {s["hand"] for s in c["specs"]} == {"right"}
+    with pytest.raises(ValueError):
+        Teleop(client, ["middle"])
+    bad = Teleop(client, contract=dict(teleop_contract(), specs=[{"name": "x"}]))
+    with pytest.raises(TeleopError) as info:
+        bad.start()
+    assert info.value.errors  # the rejection's field paths come back
