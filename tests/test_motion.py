@@ -325,16 +325,21 @@ def test_circle_direction_phase_is_the_hands_angle_behind_the_reference():
     assert core.direction_phase(ahead, 2.0) == 2.0
 
 
-def test_default_direction_phase_finds_the_nearest_point_behind():
-    """The sampled search (waypoints): a point just off the path at phase 1.7 gives ≈ 1.7 when the
-    reference is at 2.2; the search never looks ahead of s or further back than its window."""
+@pytest.mark.parametrize("search", ["waypoints_grid", "base_sampled"])
+def test_direction_phase_finds_the_nearest_point_behind(search):
+    """Waypoints' path-grid search and the base class's sampled search: a point just off the path
+    at phase 1.7 gives ≈ 1.7 when the reference is at 2.2; neither looks ahead of s or further
+    back than the window."""
+    from kpid.kernel.motion.base import MotionCore
+
     core = _cores()["waypoints"]
+    find = core.direction_phase if search == "waypoints_grid" else (lambda p, s: MotionCore.direction_phase(core, p, s))
     target = core.sample(1.7)
     off = np.cross(core.tangent(1.7), [0.0, 0.0, 1.0])
     p = target.pos + 0.003 * off / np.linalg.norm(off)
-    assert core.direction_phase(p, 2.2) == pytest.approx(1.7, abs=0.01)
-    assert core.direction_phase(p, 1.5) == pytest.approx(1.5, abs=1e-9)  # nearest allowed: s itself
-    far = core.direction_phase(core.sample(0.5).pos, 3.4)  # nearest on the window is its far end
+    assert find(p, 2.2) == pytest.approx(1.7, abs=0.01 if search == "base_sampled" else 1e-3)
+    assert find(p, 1.5) == pytest.approx(1.5, abs=1e-9)  # nearest allowed: s itself
+    far = find(core.sample(0.5).pos, 3.4)  # nearest on the window is its far end
     assert far == pytest.approx(3.4 - core.near_window_s, abs=1e-9)
 
 

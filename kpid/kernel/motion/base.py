@@ -23,8 +23,8 @@ stream). Every core offers
   hand rather than at the reference ahead of it: on a curved path the tangent at a reference
   that leads the hand by a few centimetres is tilted against the direction the hand can
   actually move in (a crank's handle), and a force along it pushes into the mechanism. The
-  circle has a closed form; cores whose directions do not depend on the phase (line, hold)
-  and the stream (whose phase is time) return ``s``; the default (waypoints) searches the
+  circle has a closed form, waypoints search a precomputed path grid; cores whose directions do not depend on the phase (line, hold)
+  and the stream (whose phase is time) return ``s``; the default searches the
   window by sampling and refines by a parabola through the best three samples.
 
 Arrays inside a sample may be shared with the core and are marked read-only; copy before

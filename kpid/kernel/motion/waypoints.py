@@ -29,6 +29,7 @@ from kpid.kernel.motion.base import (
 )
 
 _TINY_SPEED = 1e-12  # [m per nominal s]
+_GRID_DS = 0.01  # phase step of the path grid direction_phase searches [nominal s]
 
 
 class WaypointsCore(MotionCore):
@@ -71,6 +72,12 @@ class WaypointsCore(MotionCore):
             for i in range(len(self._h))
         )
         self._end = MotionSample(self.positions[-1], R[-1], _ZERO3, _ZERO3)
+        # the path sampled on a fine phase grid, for direction_phase's nearest-point search
+        n = max(2, int(math.ceil(self.s_end / _GRID_DS)) + 1)
+        self._grid_s = readonly(np.linspace(0.0, self.s_end, n))
+        self._grid_p = readonly(np.array([self.sample(float(x)).pos for x in self._grid_s]))
+        self.grid_s_list = self._grid_s.tolist()
+        self._grid_pl = [tuple(p) for p in self._grid_p.tolist()]
 
     def _segment(self, s: float) -> tuple[int, float]:
         i = bisect.bisect_right(self.times, s) - 1
@@ -94,6 +101,41 @@ class WaypointsCore(MotionCore):
         sl = self._slerps[i]
         sig, dsig = min_jerk(tau)
         return MotionSample(pos, sl.at(sig), dpos, sl.w * (dsig / h))
+
+    def direction_phase(self, pos, s: float) -> float:
+        """The nearest point of the path to ``pos`` among the phases in [s − near_window_s, s]:
+        the nearest point of the path sampled every 10 ms of phase, refined by projecting onto
+        the two grid segments around it (a few µs; the base class's search costs ~170 µs here)."""
+        hi = min(max(float(s), 0.0), self.s_end)
+        lo = max(0.0, hi - self.near_window_s)
+        if hi - lo <= 0.0:
+            return hi
+        gs, gp, pl = self.grid_s_list, self._grid_p, self._grid_pl
+        i0 = bisect.bisect_left(gs, lo)
+        i1 = bisect.bisect_right(gs, hi)
+        if i1 - i0 < 1:
+            return hi
+        x = np.asarray(pos, dtype=float)
+        d = gp[i0:i1] - x
+        d *= d
+        k = i0 + int(d.sum(axis=1).argmin())
+        x0, x1, x2 = x.tolist()
+        px, py, pz = pl[k]
+        best_s, best_d2 = gs[k], (px - x0) ** 2 + (py - x1) ** 2 + (pz - x2) ** 2
+        for a in (k - 1, k):  # the segments [a, a + 1] on either side of the nearest grid point
+            if a < 0 or a + 1 >= len(gs):
+                continue
+            (ax, ay, az), (bx, by, bz) = pl[a], pl[a + 1]
+            sx, sy, sz = bx - ax, by - ay, bz - az
+            L2 = sx * sx + sy * sy + sz * sz
+            if L2 <= 0.0:
+                continue
+            u = ((x0 - ax) * sx + (x1 - ay) * sy + (x2 - az) * sz) / L2
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            d2 = (ax + u * sx - x0) ** 2 + (ay + u * sy - x1) ** 2 + (az + u * sz - x2) ** 2
+            if d2 < best_d2:
+                best_d2, best_s = d2, gs[a] + u * (gs[a + 1] - gs[a])
+        return min(max(best_s, lo), hi)
 
     def tangent(self, s: float) -> np.ndarray | None:
         """Unit direction of the position velocity; where the velocity vanishes (the ends),
