@@ -196,6 +196,26 @@ def test_joint_speed_wrench_and_palm_speed_limits_fault(rig):
     assert rig.imp.mode == "fault" and "palm speed" in rig.imp.fault_reason
 
 
+def test_a_motor_fault_bit_faults_and_damps_naming_the_motor(holding):
+    """LowState reporting a motor fault (a G1 driver's fault bits): fault and damping in that tick,
+    the reason names the motor; reset while the bit is still set faults again."""
+    rig = holding
+
+    def broken(rec):
+        rec["motor_fault"][18] = 1.0  # left elbow
+
+    rig.tick(1, mutate=broken)
+    assert rig.imp.mode == "fault" and "motor fault" in rig.imp.fault_reason
+    assert "left_elbow (18)" in rig.imp.fault_reason
+    assert_damping(rig.command())
+    rig.set_ctl(mode_cmd_seq=1, mode_cmd=L.CMD_CODE["reset"])
+    rig.tick(1, mutate=broken)
+    assert rig.imp.mode == "fault"
+    rig.set_ctl(mode_cmd_seq=2, mode_cmd=L.CMD_CODE["reset"])
+    rig.tick(2)
+    assert rig.imp.mode == "hold"
+
+
 def test_a_supervisor_fault_damps_in_the_next_tick_and_reset_waits_for_the_supervisor(holding):
     """ctl.fault (a dead loop process): damping and a fault event carrying the supervisor's notice
     time; reset is refused while the supervisor still reports the fault."""

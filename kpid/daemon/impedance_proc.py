@@ -50,7 +50,7 @@ CALIBRATE_AFTER_S = 0.5
 FAULT_REASONS = {
     1: "process died", 2: "process silent", 3: "stale LowState", 4: "non-finite robot state",
     5: "non-finite command", 6: "torque clamp saturated", 7: "palm speed limit", 8: "joint speed limit",
-    9: "wrench limit", 10: "kernel fault", 11: "non-finite wrench estimate",
+    9: "wrench limit", 10: "kernel fault", 11: "non-finite wrench estimate", 12: "motor fault",
 }
 FAULT_CODE = {v: k for k, v in FAULT_REASONS.items()}
 
@@ -405,6 +405,13 @@ class ImpedanceChild(Child):
             if sp > sf.max_palm_speed_m_s:
                 self._fault(now, "palm speed limit", f"{h} palm speed {sp:.2f} m/s > {sf.max_palm_speed_m_s} m/s")
                 return
+        bad = np.flatnonzero(self.state.motor_fault)
+        if bad.size:  # any motor: an arm one stops the arms, a leg one means the robot is not safe to drive
+            from kpid.motor_order import MOTOR_ACTUATOR_NAMES as MOTOR_NAMES
+
+            names = ", ".join(f"{MOTOR_NAMES[i]} ({i})" for i in bad[:6]) + (" …" if bad.size > 6 else "")
+            self._fault(now, "motor fault", f"the robot reports a motor fault: {names}")
+            return
         dq = np.abs(self.state.dq[self.arm_idx])
         if float(dq.max()) > sf.max_joint_speed_rad_s:
             self._fault(now, "joint speed limit", f"arm joint speed {float(dq.max()):.1f} rad/s > {sf.max_joint_speed_rad_s} rad/s")
