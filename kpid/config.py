@@ -50,6 +50,7 @@ __all__ = [
     "SafetyConfig",
     "ZenohConfig",
     "LoggingConfig",
+    "G1Config",
     "load_config",
 ]
 
@@ -145,6 +146,32 @@ class LoggingConfig(_Section):
     compression: Literal["zstd", "lz4", "none"] = "zstd"
 
 
+class G1Config(_Section):
+    """The real G1 over Cyclone DDS (``backend = "g1"``; see kpid.backend.g1).
+
+    ``topic``: ``"arm_sdk"`` (kpid writes the 14 arm motors, blended with the robot's own balance
+    controller, which keeps the legs: the supported mode) or ``"lowcmd"`` (kpid writes all 29
+    motors; needs ``legs = "hold_measured"``: legs and waist held at their measured pose by PD —
+    ON A GANTRY ONLY, the robot cannot balance). ``dry_run``: read only, never write a command.
+    ``ramp_s``: the arm_sdk blend weight ramp (0→1 at start, 1→0 at stop) and the ramp from
+    holding the measured pose to kpid's command. ``hold_*``: gains of that hold (arms);
+    ``legs_*``: of the legs/waist hold in lowcmd mode. Damping stop gain: ``safety.damping_kd_nms_rad``;
+    lost-state time: ``safety.stale_state_s``.
+    """
+
+    domain_id: Annotated[int, msgspec.Meta(ge=0, le=232)] = 0
+    interface: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_.:@-]{0,64}$")] = ""
+    topic: Literal["arm_sdk", "lowcmd"] = "arm_sdk"
+    dry_run: bool = True
+    check_state_crc: bool = True
+    ramp_s: Annotated[float, msgspec.Meta(ge=0.1, le=10.0)] = 2.0
+    hold_kp_nm_rad: Annotated[float, msgspec.Meta(ge=0, le=500.0)] = 60.0
+    hold_kd_nms_rad: Annotated[float, msgspec.Meta(ge=0, le=20.0)] = 1.5
+    legs: Literal["none", "hold_measured"] = "none"
+    legs_kp_nm_rad: Annotated[float, msgspec.Meta(ge=0, le=500.0)] = 100.0
+    legs_kd_nms_rad: Annotated[float, msgspec.Meta(ge=0, le=20.0)] = 2.0
+
+
 class Config(_Section):
     """A whole kpid configuration."""
 
@@ -161,6 +188,7 @@ class Config(_Section):
     safety: SafetyConfig = msgspec.field(default_factory=SafetyConfig)
     zenoh: ZenohConfig = msgspec.field(default_factory=ZenohConfig)
     logging: LoggingConfig = msgspec.field(default_factory=LoggingConfig)
+    g1: G1Config = msgspec.field(default_factory=G1Config)
 
     # Set by load_config: where the file was, so relative paths resolve.
     source: str = ""

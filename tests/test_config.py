@@ -115,3 +115,29 @@ def test_overrides_are_checked_like_the_file():
 def test_relative_paths_resolve_against_the_file(tmp_path):
     p = _write(tmp_path, "[logging]\ndir = 'logs'\n")
     assert load_config(p).log_dir() == (tmp_path / "logs").resolve()
+
+
+def test_g1_section_defaults_are_dry_run_arm_sdk_and_it_can_be_set(tmp_path):
+    """[g1] defaults: domain 0, DDS default interface, arm_sdk, dry run, state CRC checked, 2 s ramps,
+    legs not commanded; a file can set them."""
+    g1 = load_config().g1
+    assert (g1.domain_id, g1.interface, g1.topic, g1.dry_run, g1.check_state_crc, g1.ramp_s, g1.legs) == (0, "", "arm_sdk", True, True, 2.0, "none")
+    p = _write(tmp_path, "[g1]\ndomain_id = 1\ninterface = 'lo'\ndry_run = false\ntopic = 'lowcmd'\nlegs = 'hold_measured'\n")
+    g1 = load_config(p).g1
+    assert (g1.domain_id, g1.interface, g1.dry_run, g1.topic, g1.legs) == (1, "lo", False, "lowcmd", "hold_measured")
+
+
+@pytest.mark.parametrize(
+    "text, error, key",
+    [
+        ("[g1]\ndryrun = false\n", UnknownKeyError, "g1.dryrun"),
+        ("[g1]\ntopic = 'lowstate'\n", WrongTypeError, "g1.topic"),
+        ("[g1]\nlegs = 'stand'\n", WrongTypeError, "g1.legs"),
+        ("[g1]\ndomain_id = 300\n", OutOfRangeError, "g1.domain_id"),
+        ("[g1]\nramp_s = 0.0\n", OutOfRangeError, "g1.ramp_s"),
+    ],
+)
+def test_g1_section_mistakes_name_the_key(tmp_path, text, error, key):
+    with pytest.raises(error) as info:
+        load_config(_write(tmp_path, text))
+    assert info.value.key == key, str(info.value)

@@ -1,0 +1,369 @@
+"""The real G1 behind kpid's Backend interface, over Cyclone DDS (``unitree_hg`` LowState_/LowCmd_).
+
+Reads ``rt/lowstate``; writes ``rt/arm_sdk`` (default: the 14 arm motors, blended by the robot's own
+balance controller, which keeps the legs) or ``rt/lowcmd`` (all 29 motors; only with
+``legs = "hold_measured"``, which holds legs and waist at their measured pose by PD: ON A GANTRY
+ONLY). Configuration: ``[g1]`` (:class:`kpid.config.G1Config`) and ``[safety]``.
+
+Safety behaviour:
+
+- ``dry_run`` (the default): no DataWriter is even created; commands are counted and dropped.
+- Nothing is written before a LowState has arrived; every LowCmd_ echoes the latest LowState's
+  ``mode_machine``, has ``mode_pr`` 0 and a correct CRC.
+- Incoming LowState_ with a wrong CRC are dropped and counted (``check_state_crc``; switch it off
+  for simulators that leave the CRC at 0, like the official MuJoCo bridge).
+- Engage (first command, and after :meth:`G1Backend.reset_fault`): the pose measured then, q0, is
+  held with ``hold_kp/kd`` and the torque measured then as feed-forward (``tau_est`` averaged over
+  the last ~50 ms, :data:`TAU_EMA_ALPHA` per sample), so that the hold produces at q0 the torque the
+  motors already produce there (bumpless: nothing sags or jumps when kpid takes over). arm_sdk: first the blend weight (``motor_cmd[29].q``)
+  ramps 0→1 over ``ramp_s`` while holding q0; then (both modes) the driver command blends from the
+  hold to kpid's command over ``ramp_s`` (smoothstep), such that the driver torque is exactly
+  ``(1−a) τ_hold + a τ_kpid`` (:mod:`kpid.backend.g1.blend`); after that kpid's command passes
+  through unchanged.
+- Damping stop, latched until :meth:`G1Backend.reset_fault`: no fresh LowState for
+  ``safety.stale_state_s`` (``lowstate_lost``), a motor fault bit (``motorstate != 0``) on a motor
+  kpid commands (``motor_fault``), or a non-finite entry in kpid's command (``nonfinite_command``).
+  The damping command (kp 0, dq* 0, tau 0, kd ``safety.damping_kd_nms_rad``) goes to the arm
+  motors in arm_sdk mode (blend weight held where it was) and to all 29 motors in lowcmd mode, and
+  is re-published at every :meth:`advance`; kpid's commands are ignored meanwhile. The reason is
+  :attr:`G1Backend.fault` (a :class:`G1Fault`, a BackendError: ``code``, ``reason``, ``value``).
+- Stop (:meth:`stop`, and :meth:`close` if not stopped): arm_sdk ramps the blend weight to 0 over
+  ``ramp_s`` with the last arm command (the robot's controller takes the arms back); lowcmd sends
+  damping.
+
+Per tick (the daemon's backend process, at 500 Hz): ``advance(now)``, ``s = read_state()``,
+``write_command(cmd, now)``; check ``fault``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+
+from kpid.backend.base import BackendError
+from kpid.backend.g1.blend import blend_into
+from kpid.backend.g1.convert import cmd_to_record, fill_cmd_crc, state_crc_ok, state_from_record
+from kpid.backend.g1.dds import RawReader, RawWriter, participant
+from kpid.backend.g1.idl import ARM_SDK_WEIGHT_SLOT, LowCmd_, LowState_
+from kpid.backend.g1.layout import LOWCMD_DTYPE, LOWSTATE_DTYPE, WireCodec
+from kpid.backend.lowlevel import MOTOR_DISABLE, MOTOR_ENABLE, N_MOTORS, LowCmd, LowState
+
+ARMS = slice(15, 29)
+LEGS = slice(0, 15)
+TOPICS = {"arm_sdk": "rt/arm_sdk", "lowcmd": "rt/lowcmd"}
+STATE_TOPIC = "rt/lowstate"
+#: per-LowState weight of the tau_est average used as the hold's feed-forward (~50 ms at 500 Hz)
+TAU_EMA_ALPHA = 0.04
+
+
+class G1Fault(BackendError):
+    """A latched G1 safety fault: ``code`` (lowstate_lost | motor_fault | nonfinite_command),
+    ``reason`` (text), ``value`` (the offending value), ``t_ns`` (when)."""
+
+    def __init__(self, code: str, reason: str, value: object, t_ns: int):
+        self.code = code
+        self.t_ns = int(t_ns)
+        super().__init__(reason, value)
+
+
+def _smooth(x: float) -> float:
+    x = 0.0 if x <= 0.0 else 1.0 if x >= 1.0 else x
+    return x * x * (3.0 - 2.0 * x)
+
+
+class G1Backend:
+    """The G1 over DDS (see the module docstring).
+
+    ``params``: the ``[g1]`` section; ``stale_state_s``, ``damping_kd_nms_rad``: from ``[safety]``.
+    ``clock``: the host monotonic clock [ns] stamping received states (``LowState.t_ns``); pass the
+    same clock's time to ``advance``/``write_command``.
+    """
+
+    def __init__(self, params, stale_state_s: float, damping_kd_nms_rad: float, clock: Callable[[], int] = time.monotonic_ns):
+        if params.topic not in TOPICS:
+            raise BackendError("g1.topic must be 'arm_sdk' or 'lowcmd'", params.topic)
+        if params.topic == "lowcmd" and params.legs != "hold_measured":
+            raise BackendError(
+                "g1.topic = 'lowcmd' writes all 29 motors and kpid does not merge a whole-body tracker yet: "
+                "refusing to start unless g1.legs = 'hold_measured' (legs and waist held at their measured pose, "
+                "ROBOT ON A GANTRY ONLY: it cannot balance); use g1.topic = 'arm_sdk' on a standing robot",
+                params.legs)
+        if not stale_state_s > 0:
+            raise BackendError("stale_state_s must be > 0", stale_state_s)
+        self.params = params
+        self.mode = params.topic
+        self.dry_run = bool(params.dry_run)
+        self._clock = clock
+        self._stale_ns = int(round(stale_state_s * 1e9))
+        self._ramp_ns = int(round(params.ramp_s * 1e9))
+        self._kd_damp = float(damping_kd_nms_rad)
+        self._commanded = ARMS if self.mode == "arm_sdk" else slice(0, N_MOTORS)
+
+        self._dp = participant(params.domain_id, params.interface)
+        self._reader = RawReader(self._dp, STATE_TOPIC, LowState_)
+        self._writer = None if self.dry_run else RawWriter(self._dp, TOPICS[self.mode], LowCmd_)
+        self._scodec = WireCodec(LOWSTATE_DTYPE)
+        self._ccodec = WireCodec(LOWCMD_DTYPE, self._writer.header if self._writer else b"\x00\x01\x00\x00")
+        self._srec = self._scodec.new_record()
+        self._crec = self._ccodec.new_record()
+
+        self._state = LowState()
+        self._tau_ema = np.zeros(N_MOTORS)
+        self._have_state = False
+        self._last_rx_ns = 0
+        self._hold = LowCmd()
+        self._out = LowCmd()
+        self._damp = LowCmd()
+        self._phase = "idle"  # idle -> engage (arm_sdk) -> blend -> run; stopping -> stopped
+        self._t_phase = 0
+        self._w = 0.0  # arm_sdk blend weight last sent
+        self._w_from = 0.0
+        self.fault: G1Fault | None = None
+        self._closed = False
+        self.n_states = 0
+        self.n_bad_crc = 0
+        self.n_undecodable = 0
+        self.n_cmd_dry_run = 0
+        self.n_cmd_before_state = 0
+        self.n_cmd_ignored = 0
+        self.n_published = 0
+
+    @classmethod
+    def from_config(cls, cfg, clock: Callable[[], int] = time.monotonic_ns) -> "G1Backend":
+        """From a whole :class:`kpid.config.Config` (``[g1]`` and ``[safety]``)."""
+        return cls(cfg.g1, cfg.safety.stale_state_s, cfg.safety.damping_kd_nms_rad, clock)
+
+    # -- the Backend protocol ----------------------------------------------------------------------
+
+    def read_state(self) -> LowState | None:
+        """The newest LowState received (read-only; ``t_ns`` = host receive time), None before the first."""
+        self._check_open()
+        self._poll()
+        return self._state if self._have_state else None
+
+    def advance(self, t_ns: int) -> None:
+        """Poll rt/lowstate, run the safety checks at ``t_ns``, publish damping / ramp-out if due."""
+        self._check_open()
+        self._poll()
+        t_ns = int(t_ns)
+        if self.fault is None and self._have_state and t_ns - self._last_rx_ns > self._stale_ns:
+            age = (t_ns - self._last_rx_ns) * 1e-9
+            self._latch("lowstate_lost", f"no LowState for {age:.3f} s (safety.stale_state_s = {self._stale_ns * 1e-9:g} s)", round(age, 4), t_ns)
+        if self._writer is None or self._phase == "idle" or (self._phase == "stopped" and self.mode == "arm_sdk"):
+            return
+        if self._phase in ("stopping", "stopped") or self.fault is not None:
+            self._publish_stop_or_damping(t_ns)
+
+    def write_command(self, cmd: LowCmd, t_ns: int) -> None:
+        """Send kpid's command at ``t_ns`` (through the engage ramps); dropped in dry run, before the
+        first LowState, while faulted or stopping (counted)."""
+        self._check_open()
+        if not isinstance(cmd, LowCmd):
+            raise BackendError("write_command needs a LowCmd", type(cmd).__name__)
+        for name in ("mode", "q", "dq", "tau", "kp", "kd"):
+            if getattr(cmd, name).shape != (N_MOTORS,):
+                raise BackendError(f"LowCmd.{name} must have shape (29,)", getattr(cmd, name).shape)
+        t_ns = int(t_ns)
+        if self._writer is None:
+            self.n_cmd_dry_run += 1
+            return
+        if not self._have_state:
+            self.n_cmd_before_state += 1
+            return
+        if self.fault is not None or self._phase in ("stopping", "stopped"):
+            self.n_cmd_ignored += 1
+            return
+        c = self._commanded
+        fin = np.isfinite(cmd.q[c]) & np.isfinite(cmd.dq[c]) & np.isfinite(cmd.tau[c]) & np.isfinite(cmd.kp[c]) & np.isfinite(cmd.kd[c])
+        if not fin.all() and (cmd.mode[c][~fin] != 0).any():
+            bad = (np.flatnonzero(~fin & (cmd.mode[c] != 0)) + c.start).tolist()
+            self._latch("nonfinite_command", "non-finite entries in kpid's command", bad, t_ns)
+            if self._phase != "idle":
+                self._publish_stop_or_damping(t_ns)
+            return
+        if self._phase == "idle":
+            self._engage(t_ns)
+        out = self._out
+        ph = self._phase
+        if ph == "engage":
+            x = (t_ns - self._t_phase) / self._ramp_ns
+            self._w = self._w_from + (1.0 - self._w_from) * _smooth(x)
+            out.copy_from(self._hold)
+            if x >= 1.0:
+                self._w = 1.0
+                self._phase, self._t_phase = "blend", t_ns
+        else:
+            out.copy_from(self._hold)
+            out.mode[ARMS] = cmd.mode[ARMS]
+            if ph == "blend":
+                a = _smooth((t_ns - self._t_phase) / self._ramp_ns)
+                blend_into(out, self._hold, cmd, a, ARMS)
+                if a >= 1.0:
+                    self._phase = "run"
+            else:
+                for name in ("q", "dq", "tau", "kp", "kd"):
+                    getattr(out, name)[ARMS] = getattr(cmd, name)[ARMS]
+        self._publish(out)
+
+    def close(self) -> None:
+        """Stop (arm_sdk: ramp the blend weight to 0 over ``ramp_s``, blocking) and release DDS."""
+        if self._closed:
+            return
+        try:
+            if self._writer is not None and self._phase not in ("idle", "stopped"):
+                t_stop = self._clock()
+                self.stop(t_stop)
+                real0 = time.monotonic_ns()  # the ramp runs in real time whatever self._clock is
+                elapsed = 0
+                while self._phase != "stopped" and elapsed < self._ramp_ns + 1_000_000_000:
+                    time.sleep(0.002)
+                    elapsed = time.monotonic_ns() - real0
+                    self.advance(t_stop + elapsed)
+        finally:
+            self._closed = True
+            self._writer = self._reader = self._dp = None
+
+    # -- beyond the protocol -------------------------------------------------------------------------
+
+    def stop(self, t_ns: int) -> None:
+        """Begin the stop: arm_sdk ramps the weight 1→0 over ``ramp_s`` (advanced by :meth:`advance`),
+        lowcmd sends damping. kpid's commands are ignored from now on."""
+        if self._phase in ("stopping", "stopped"):
+            return
+        if self._phase == "idle" or self._writer is None:
+            self._phase = "stopped"
+            return
+        self._phase, self._t_phase, self._w_from = "stopping", int(t_ns), self._w
+        self._publish_stop_or_damping(int(t_ns))
+
+    @property
+    def stopped(self) -> bool:
+        return self._phase == "stopped"
+
+    @property
+    def phase(self) -> str:
+        """idle (nothing sent yet) | engage | blend | run | stopping | stopped."""
+        return self._phase
+
+    @property
+    def blend_weight(self) -> float:
+        """The arm_sdk blend weight last sent (0 in lowcmd mode)."""
+        return self._w
+
+    def reset_fault(self, t_ns: int) -> None:
+        """Clear a latched fault if its cause is gone (fresh LowState, no motor fault); the next command
+        engages again from the pose measured then. Raises the fault if it persists."""
+        if self.fault is None:
+            return
+        self._poll()
+        if not self._have_state or int(t_ns) - self._last_rx_ns > self._stale_ns:
+            raise G1Fault("lowstate_lost", "cannot reset: LowState is still missing", None, t_ns)
+        bad = np.flatnonzero(self._state.motor_fault[self._commanded]) + self._commanded.start
+        if bad.size:
+            raise G1Fault("motor_fault", "cannot reset: motor fault bits still set", bad.tolist(), t_ns)
+        self.fault = None
+        if self._phase not in ("stopping", "stopped"):
+            self._phase = "idle"
+
+    def stats(self) -> dict[str, object]:
+        return {
+            "mode": self.mode, "dry_run": self.dry_run, "phase": self._phase, "blend_weight": self._w,
+            "fault": None if self.fault is None else {"code": self.fault.code, "reason": self.fault.reason, "value": self.fault.value},
+            "states": self.n_states, "states_bad_crc": self.n_bad_crc, "states_undecodable": self.n_undecodable,
+            "cmds_dry_run": self.n_cmd_dry_run, "cmds_before_state": self.n_cmd_before_state,
+            "cmds_ignored": self.n_cmd_ignored, "published": self.n_published,
+        }
+
+    # -- internals ------------------------------------------------------------------------------------
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BackendError("the G1 backend is closed")
+
+    def _poll(self) -> None:
+        data = self._reader.take_newest()
+        if data is None:
+            return
+        t = self._clock()
+        rec = self._srec
+        if not self._scodec.from_cdr(data, rec):
+            self.n_undecodable += 1
+            return
+        if self.params.check_state_crc and not state_crc_ok(rec):
+            self.n_bad_crc += 1
+            return
+        state_from_record(rec, self._state, t)
+        tau = self._state.tau_est
+        if self._have_state:
+            self._tau_ema += TAU_EMA_ALPHA * (np.nan_to_num(tau) - self._tau_ema)
+        else:
+            self._tau_ema[:] = np.nan_to_num(tau)
+        self._have_state = True
+        self._last_rx_ns = t
+        self.n_states += 1
+        if self.fault is None:
+            mf = self._state.motor_fault[self._commanded]
+            if mf.any():
+                bad = (np.flatnonzero(mf) + self._commanded.start).tolist()
+                self._latch("motor_fault", "motor fault bits (motorstate != 0) on motors kpid commands", bad, t)
+
+    def _latch(self, code: str, reason: str, value, t_ns: int) -> None:
+        self.fault = G1Fault(code, reason, value, t_ns)
+
+    def _engage(self, t_ns: int) -> None:
+        """Capture the measured pose as the hold command and start the ramps."""
+        s, h, p = self._state, self._hold, self.params
+        h.mode[:] = MOTOR_DISABLE
+        h.q[:] = s.q
+        h.dq[:] = 0.0
+        h.tau[:] = 0.0
+        h.tau[self._commanded] = self._tau_ema[self._commanded]
+        h.kp[:] = 0.0
+        h.kd[:] = 0.0
+        h.mode[ARMS] = MOTOR_ENABLE
+        h.kp[ARMS] = p.hold_kp_nm_rad
+        h.kd[ARMS] = p.hold_kd_nms_rad
+        if self.mode == "lowcmd":
+            h.mode[LEGS] = MOTOR_ENABLE
+            h.kp[LEGS] = p.legs_kp_nm_rad
+            h.kd[LEGS] = p.legs_kd_nms_rad
+            self._phase = "blend"
+        else:
+            self._phase = "engage"
+            self._w_from = self._w
+        self._t_phase = t_ns
+
+    def _publish_stop_or_damping(self, t_ns: int) -> None:
+        out = self._out
+        if self.fault is not None or self.mode == "lowcmd":
+            d = self._damp
+            d.copy_from(out if self.mode == "arm_sdk" else d)
+            sel = ARMS if self.mode == "arm_sdk" else slice(0, N_MOTORS)
+            d.mode[sel] = MOTOR_ENABLE
+            d.q[sel] = np.nan_to_num(self._state.q[sel])
+            d.dq[sel] = 0.0
+            d.tau[sel] = 0.0
+            d.kp[sel] = 0.0
+            d.kd[sel] = self._kd_damp
+            out = d
+        if self._phase == "stopping":
+            if self.mode == "arm_sdk":
+                x = (t_ns - self._t_phase) / self._ramp_ns
+                self._w = self._w_from * (1.0 - _smooth(x))
+                if x >= 1.0:
+                    self._w = 0.0
+                    self._phase = "stopped"
+            else:
+                self._phase = "stopped"
+        self._publish(out)
+
+    def _publish(self, cmd: LowCmd) -> None:
+        rec = self._crec
+        cmd_to_record(cmd, rec, self._state.mode_machine, fill_crc=False)
+        if self.mode == "arm_sdk":
+            rec["motor_cmd"]["q"][ARM_SDK_WEIGHT_SLOT] = self._w
+        fill_cmd_crc(rec)
+        self._writer.write(self._ccodec.to_cdr(rec))
+        self.n_published += 1

@@ -1,0 +1,577 @@
+"""The real-G1 backend over Cyclone DDS: wire layout, CRC, conversion, safety, and end to end
+against ``kpid sim-bridge`` (the MuJoCo G1 on the same DDS types) on loopback."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cyclonedds", reason="cyclonedds (the `g1` extra) is not installed")
+
+import msgspec  # noqa: E402
+
+from kpid.backend.base import BackendError  # noqa: E402
+from kpid.backend.g1 import convert as cv  # noqa: E402
+from kpid.backend.g1.backend import G1Backend, G1Fault  # noqa: E402
+from kpid.backend.g1.blend import blend_into  # noqa: E402
+from kpid.backend.g1.crc import StructCrc, crc32_mpeg2, crc32_words_reference  # noqa: E402
+from kpid.backend.g1.dds import RawReader, RawWriter, dds_config_xml, participant  # noqa: E402
+from kpid.backend.g1.idl import LowCmd_, LowState_  # noqa: E402
+from kpid.backend.g1.layout import LOWCMD_DTYPE, LOWCMD_SIZE, LOWSTATE_DTYPE, LOWSTATE_SIZE, WireCodec  # noqa: E402
+from kpid.backend.lowlevel import LowCmd, LowState  # noqa: E402
+from kpid.config import G1Config  # noqa: E402
+
+ARMS = slice(15, 29)
+_BASE = 10 + (os.getpid() % 21) * 10  # distinct DDS domains per test run (parallel runs don't collide)
+_next = iter(range(_BASE, _BASE + 10))
+
+
+def _domain() -> int:
+    return next(_next)
+
+
+# -- packing and CRC -----------------------------------------------------------------------------
+
+
+def test_packed_structs_have_the_robots_sizes_and_offsets():
+    """LowCmd_ packs to 1004 bytes, LowState_ to 2092 (4-byte alignment), with the documented field order."""
+    assert LOWCMD_SIZE == 1004 and LOWSTATE_SIZE == 2092
+    assert LOWCMD_DTYPE.fields["motor_cmd"][1] == 4 and LOWCMD_DTYPE["motor_cmd"].base.itemsize == 28
+    assert LOWSTATE_DTYPE.fields["tick"][1] == 12 and LOWSTATE_DTYPE.fields["motor_state"][1] == 72
+    assert LOWSTATE_DTYPE["motor_state"].base.itemsize == 56 and LOWSTATE_DTYPE.fields["crc"][1] == 2088
+
+
+def test_crc32_mpeg2_known_answer():
+    """CRC-32/MPEG-2 of "123456789" is the catalogue check value 0x0376E6E7."""
+    assert crc32_mpeg2(b"123456789") == 0x0376E6E7
+
+
+def test_struct_crc_is_the_word_wise_msb_first_crc_over_all_words_but_the_last():
+    """The fast CRC equals the bit-by-bit CRC over the little-endian 32-bit words (crc word excluded),
+    i.e. CRC-32/MPEG-2 over each word's bytes in big-endian order, not over the raw byte order."""
+    rng = np.random.default_rng(1)
+    for n in (LOWCMD_SIZE, LOWSTATE_SIZE):
+        b = rng.integers(0, 256, n, dtype=np.uint8)
+        words = b[:-4].view("<u4")
+        fast = StructCrc(n).crc(b)
+        assert fast == crc32_words_reference(words)
+        assert fast == crc32_mpeg2(words.astype(">u4").tobytes())
+        assert fast != crc32_mpeg2(b[:-4].tobytes())  # byte order within the words matters
+        b2 = b.copy()
+        b2[-4:] ^= 0xFF  # the crc word itself is not covered
+        assert StructCrc(n).crc(b2) == fast
+
+
+def test_a_single_flipped_bit_changes_the_crc():
+    """Flipping any one bit of the covered words changes the CRC."""
+    rng = np.random.default_rng(2)
+    b = rng.integers(0, 256, LOWCMD_SIZE, dtype=np.uint8)
+    c = StructCrc(LOWCMD_SIZE)
+    ref = c.crc(b)
+    for pos in rng.integers(0, (LOWCMD_SIZE - 4) * 8, 40):
+        b2 = b.copy()
+        b2[pos // 8] ^= np.uint8(1 << (pos % 8))
+        assert c.crc(b2) != ref
+
+
+def test_crc_cost_per_message_is_reported():
+    """The CRC of a LowState_ is cheap enough for 500 Hz (printed, not asserted: no timing assertions)."""
+    b = np.zeros(LOWSTATE_SIZE, dtype=np.uint8)
+    c = StructCrc(LOWSTATE_SIZE)
+    t = time.perf_counter()
+    for _ in range(200):
+        c.crc(b)
+    print(f"G1 CRC of LowState_: {(time.perf_counter() - t) / 200 * 1e6:.1f} us")
+
+
+# -- wire codec and conversion ---------------------------------------------------------------------
+
+
+def _random_state_msg(rng) -> LowState_:
+    s = LowState_(version=[1, 2], mode_pr=0, mode_machine=5, tick=int(rng.integers(0, 2**32)))
+    s.imu_state.quaternion = rng.normal(size=4).astype(np.float32).tolist()
+    s.imu_state.temperature = -7
+    for i, m in enumerate(s.motor_state):
+        m.mode = i % 2
+        m.q, m.dq, m.ddq, m.tau_est, m.vol = (float(np.float32(x)) for x in rng.normal(size=5))
+        m.temperature = [i, -i]
+        m.sensor = [i, 3 * i]
+        m.motorstate = (i * 7) % 3
+        m.reserve = [i, 0, 1, 2]
+    s.wireless_remote = rng.integers(0, 256, 40).tolist()
+    s.crc = int(rng.integers(0, 2**32))
+    return s
+
+
+def test_wire_codec_reads_and_writes_exactly_what_cyclonedds_serialises():
+    """The numpy CDR codec decodes cyclonedds' own serialisation (both byte orders) field for field and
+    re-encodes it byte for byte (LowState_ and LowCmd_)."""
+    from cyclonedds.idl._support import Endianness
+
+    rng = np.random.default_rng(3)
+    msg = _random_state_msg(rng)
+    codec = WireCodec(LOWSTATE_DTYPE, msg.serialize()[:4])
+    rec = codec.new_record()
+    assert codec.from_cdr(msg.serialize(), rec)
+    assert int(rec["tick"]) == msg.tick and int(rec["crc"]) == msg.crc and int(rec["imu_state"]["temperature"]) == -7
+    assert rec["motor_state"]["q"].tolist() == [m.q for m in msg.motor_state]
+    assert rec["motor_state"]["temperature"][:, 1].tolist() == [m.temperature[1] for m in msg.motor_state]
+    assert rec["wireless_remote"].tolist() == msg.wireless_remote
+    assert codec.to_cdr(rec) == msg.serialize()
+    be = codec.new_record()
+    assert codec.from_cdr(msg.serialize(endianness=Endianness.Big), be)
+    assert be.tobytes() == rec.tobytes()
+
+    cmd = LowCmd_(mode_pr=1, mode_machine=5)
+    for i, m in enumerate(cmd.motor_cmd):
+        m.mode, m.q, m.kp, m.reserve = 1, float(np.float32(0.01 * i)), 60.0, i
+    cmd.crc = 12345
+    cc = WireCodec(LOWCMD_DTYPE, cmd.serialize()[:4])
+    crec = cc.new_record()
+    assert cc.from_cdr(cmd.serialize(), crec)
+    assert LowCmd_.deserialize(cc.to_cdr(crec)) == cmd
+
+
+def test_lowstate_round_trip_and_fault_bits():
+    """LowState → LowState_ → LowState keeps the 29 motors and the IMU (float32 precision); a nonzero
+    motorstate is a motor fault; slots 29..34 stay zero; the CRC is filled and checks."""
+    rng = np.random.default_rng(4)
+    s = LowState(tick=77, mode_machine=5)
+    for name in ("q", "dq", "ddq", "tau_est"):
+        getattr(s, name)[:] = rng.normal(size=29)
+    s.motor_mode[:] = 1
+    s.motor_fault[[3, 20]] = True
+    s.imu_quat_wxyz[:] = [0.9, 0.1, -0.2, 0.3]
+    s.imu_gyro_rad_s[:] = [0.1, 0.2, 0.3]
+    s.imu_accel_m_s2[:] = [0.0, 0.1, 9.8]
+    rec = np.zeros((), LOWSTATE_DTYPE)
+    cv.state_to_record(s, rec)
+    assert cv.state_crc_ok(rec)
+    assert np.all(rec["motor_state"]["q"][29:] == 0) and rec["motor_state"]["motorstate"][[3, 20]].tolist() == [1, 1]
+    rec["motor_state"]["motorstate"][20] = 0x40  # any nonzero bit is a fault
+    out = cv.state_from_record(rec, LowState(), t_ns=123)
+    assert out.t_ns == 123 and out.tick == 77 and out.mode_machine == 5
+    for name in ("q", "dq", "ddq", "tau_est", "imu_quat_wxyz", "imu_gyro_rad_s", "imu_accel_m_s2"):
+        np.testing.assert_allclose(getattr(out, name), getattr(s, name), atol=1e-6)
+    assert np.flatnonzero(out.motor_fault).tolist() == [3, 20]
+    assert not cv.state_crc_ok(rec)  # edited after the CRC was computed
+
+
+def test_lowcmd_to_wire_echoes_mode_machine_and_disables_unused_slots():
+    """LowCmd → LowCmd_: the given mode_machine, mode_pr 0, slots 29..34 disabled and zero, CRC valid;
+    and back to the same LowCmd (float32 precision)."""
+    rng = np.random.default_rng(5)
+    c = LowCmd(mode_pr=1, mode_machine=3)
+    c.mode[:] = 1
+    for name in ("q", "dq", "tau", "kp", "kd"):
+        getattr(c, name)[:] = rng.uniform(0, 5, 29)
+    rec = np.zeros((), LOWCMD_DTYPE)
+    cv.cmd_to_record(c, rec, mode_machine=9)
+    assert int(rec["mode_machine"]) == 9 and int(rec["mode_pr"]) == 0 and cv.cmd_crc_ok(rec)
+    assert rec["motor_cmd"][29:].tobytes() == bytes(28 * 6)
+    back = cv.cmd_from_record(rec, LowCmd())
+    for name in ("q", "dq", "tau", "kp", "kd"):
+        np.testing.assert_allclose(getattr(back, name), getattr(c, name), rtol=1e-6)
+
+
+def test_blend_gives_the_blend_of_the_driver_torques():
+    """The blended command's driver torque equals (1-a) tau_A + a tau_B for any measured q, dq."""
+    rng = np.random.default_rng(6)
+
+    def tau(c, q, dq):
+        return c.tau + c.kp * (c.q - q) + c.kd * (c.dq - dq)
+
+    a_cmd, b_cmd = LowCmd(), LowCmd()
+    for c in (a_cmd, b_cmd):
+        for name in ("q", "dq", "tau"):
+            getattr(c, name)[:] = rng.normal(size=29)
+        c.kp[:] = rng.uniform(0, 100, 29)
+        c.kd[:] = rng.uniform(0, 3, 29)
+    b_cmd.kp[:3] = 0.0
+    a_cmd.kp[:3] = 0.0  # both zero: q* stays finite
+    for a in (0.0, 0.3, 1.0):
+        out = LowCmd()
+        blend_into(out, a_cmd, b_cmd, a, slice(0, 29))
+        assert np.all(np.isfinite(out.q))
+        q, dq = rng.normal(size=29), rng.normal(size=29)
+        np.testing.assert_allclose(tau(out, q, dq), (1 - a) * tau(a_cmd, q, dq) + a * tau(b_cmd, q, dq), atol=1e-9)
+
+
+# -- G1Backend against a fake robot in this process ---------------------------------------------------
+
+
+class FakeRobot:
+    """rt/lowstate writer and rt/arm_sdk + rt/lowcmd readers on one domain (this process)."""
+
+    def __init__(self, domain: int):
+        dp = participant(domain, "lo")
+        self.w = RawWriter(dp, "rt/lowstate", LowState_)
+        self.r = {t: RawReader(dp, f"rt/{t}", LowCmd_) for t in ("arm_sdk", "lowcmd")}
+        self.codec = WireCodec(LOWSTATE_DTYPE, self.w.header)
+        self.ccodec = WireCodec(LOWCMD_DTYPE)
+        self.rec = self.codec.new_record()
+        self.tick = 0
+
+    def publish(self, mode_machine=5, q=None, tau=None, fault_motor=None, bad_crc=False):
+        s = LowState(tick=self.tick, mode_machine=mode_machine)
+        self.tick += 1
+        s.q[:] = 0.1 if q is None else q
+        s.tau_est[:] = 0.0 if tau is None else tau
+        s.motor_mode[:] = 1
+        if fault_motor is not None:
+            s.motor_fault[fault_motor] = True
+        cv.state_to_record(s, self.rec)
+        if bad_crc:
+            self.rec["crc"] ^= 1
+        self.w.write(self.codec.to_cdr(self.rec))
+
+    def take(self, topic: str, wait_s: float = 0.3):
+        """The newest command on rt/<topic> (a packed record), waiting up to wait_s; None if none."""
+        end = time.monotonic() + wait_s
+        while True:
+            data = self.r[topic].take_newest()
+            if data is not None:
+                rec = self.ccodec.new_record()
+                assert self.ccodec.from_cdr(data, rec)
+                return rec
+            if time.monotonic() > end:
+                return None
+            time.sleep(0.005)
+
+
+class Clock:
+    def __init__(self):
+        self.t = 1_000_000_000
+
+    def __call__(self) -> int:
+        return self.t
+
+
+def _params(domain: int, **kw) -> G1Config:
+    base = dict(domain_id=domain, interface="lo", dry_run=False, ramp_s=0.2)
+    base.update(kw)
+    return G1Config(**base)
+
+
+def _connected(robot: FakeRobot, be: G1Backend, clock: Clock, **pub):
+    """Publish states until the backend has one (discovery is asynchronous)."""
+    end = time.monotonic() + 3.0
+    while be.read_state() is None:
+        assert time.monotonic() < end, "no LowState reached the backend"
+        robot.publish(**pub)
+        time.sleep(0.01)
+    return be.read_state()
+
+
+def _arm_cmd(q=0.3, kp=80.0, kd=2.0) -> LowCmd:
+    c = LowCmd()
+    c.mode[ARMS] = 1
+    c.q[ARMS] = q
+    c.kp[ARMS] = kp
+    c.kd[ARMS] = kd
+    return c
+
+
+def test_dry_run_never_publishes_a_command():
+    """In dry run the backend reads states but writes nothing: no DataWriter, nothing on rt/arm_sdk or rt/lowcmd."""
+    d = _domain()
+    robot, clock = FakeRobot(d), Clock()
+    be = G1Backend(_params(d, dry_run=True), 0.05, 2.0, clock)
+    try:
+        assert _connected(robot, be, clock) is not None
+        for _ in range(20):
+            clock.t += 2_000_000
+            be.advance(clock.t)
+            be.write_command(_arm_cmd(), clock.t)
+        assert be._writer is None and be.n_cmd_dry_run == 20 and be.n_published == 0
+        assert robot.take("arm_sdk", 0.3) is None and robot.take("lowcmd", 0.05) is None
+    finally:
+        be.close()
+
+
+def test_no_command_before_the_first_state_then_mode_machine_is_echoed():
+    """Commands written before any LowState are dropped (counted); afterwards every LowCmd_ echoes the
+    LowState's mode_machine, has mode_pr 0 and a valid CRC."""
+    d = _domain()
+    robot, clock = FakeRobot(d), Clock()
+    be = G1Backend(_params(d), 0.05, 2.0, clock)
+    try:
+        time.sleep(0.2)  # let discovery happen: a command, if one were sent, would arrive
+        be.write_command(_arm_cmd(), clock.t)
+        assert be.n_cmd_before_state == 1 and be.n_published == 0
+        assert robot.take("arm_sdk", 0.2) is None
+        _connected(robot, be, clock, mode_machine=9)
+        be.write_command(_arm_cmd(), clock.t)
+        rec = robot.take("arm_sdk")
+        assert rec is not None and int(rec["mode_machine"]) == 9 and int(rec["mode_pr"]) == 0 and cv.cmd_crc_ok(rec)
+    finally:
+        be.close()
+
+
+def test_arm_sdk_weight_ramps_up_holding_the_measured_pose_then_blends_to_the_command():
+    """arm_sdk: the blend weight (motor_cmd[29].q) rises 0 → 1 over ramp_s while the arms hold the
+    measured pose with the measured torque as feed-forward; then the command blends over ramp_s into
+    kpid's, which then passes through; legs are not commanded."""
+    d = _domain()
+    robot, clock = FakeRobot(d), Clock()
+    be = G1Backend(_params(d), 0.05, 2.0, clock)
+    try:
+        _connected(robot, be, clock, q=0.1, tau=1.5)
+        weights, recs = [], []
+        cmd = _arm_cmd(q=0.3)
+        for k in range(260):  # 0.52 s at 2 ms: engage 0.2 s + blend 0.2 s + run
+            clock.t += 2_000_000
+            robot.publish(q=0.1, tau=1.5)
+            be.advance(clock.t)
+            be.write_command(cmd, clock.t)
+            rec = robot.take("arm_sdk")
+            weights.append(float(rec["motor_cmd"]["q"][29]))
+            recs.append(rec)
+        w = np.array(weights)
+        assert w[0] < 0.05 and w[-1] == 1.0 and np.all(np.diff(w) >= -1e-7) and 0.3 < w[50] < 0.7
+        engage = recs[20]["motor_cmd"]
+        np.testing.assert_allclose(engage["q"][ARMS], 0.1, atol=1e-6)
+        np.testing.assert_allclose(engage["tau"][ARMS], 1.5, atol=1e-5)
+        assert engage["kp"][ARMS].tolist() == [60.0] * 14 and engage["mode"][:15].tolist() == [0] * 15
+        mid = recs[150]["motor_cmd"]
+        assert 0.1 < mid["q"][15] < 0.3 and 60.0 < mid["kp"][15] < 80.0
+        last = recs[-1]["motor_cmd"]
+        np.testing.assert_allclose(last["q"][ARMS], 0.3, atol=1e-6)
+        assert last["kp"][ARMS].tolist() == [80.0] * 14 and last["tau"][ARMS].tolist() == [0.0] * 14
+        assert be.phase == "run"
+    finally:
+        be.close()
+
+
+def test_bad_crc_state_is_dropped_and_counted_unless_the_check_is_off():
+    """A LowState_ with a wrong CRC never reaches kpid (counted); with check_state_crc off it does."""
+    d = _domain()
+    robot, clock = FakeRobot(d), Clock()
+    be = G1Backend(_params(d, dry_run=True), 0.05, 2.0, clock)
+    try:
+        end = time.monotonic() + 3.0
+        while be.n_bad_crc == 0:
+            assert time.monotonic() < end
+            robot.publish(bad_crc=True)
+            time.sleep(0.01)
+            be.advance(clock.t)
+        assert be.read_state() is None
+    finally:
+        be.close()
+    d2 = _domain()
+    robot2 = FakeRobot(d2)
+    be2 = G1Backend(_params(d2, dry_run=True, check_state_crc=False), 0.05, 2.0, clock)
+    try:
+        end = time.monotonic() + 3.0
+        while be2.read_state() is None:
+            assert time.monotonic() < end
+            robot2.publish(bad_crc=True)
+            time.sleep(0.01)
+        assert be2.n_bad_crc == 0
+    finally:
+        be2.close()
+
+
+def _damping_ok(rec, kd=2.0, sel=ARMS):
+    mc = rec["motor_cmd"]
+    return (mc["kp"][sel] == 0).all() and np.allclose(mc["kd"][sel], kd) and (mc["tau"][sel] == 0).all() and (mc["mode"][sel] == 1).all()
+
+
+def test_lost_state_gives_a_latched_damping_stop_with_a_reason():
+    """No LowState for longer than stale_state_s: fault lowstate_lost (reason, age), damping on the arms
+    re-published at every advance, kpid's commands ignored; reset refused while the state is missing,
+    accepted once it is back (then the next command engages afresh)."""
+    d = _domain()
+    robot, clock = FakeRobot(d), Clock()
+    be = G1Backend(_params(d), 0.05, 2.5, clock)
+    try:
+        _connected(robot, be, clock)
+        be.write_command(_arm_cmd(), clock.t)
+        assert robot.take("arm_sdk") is not None
+        clock.t += 60_000_000  # 60 ms without a state
+        be.advance(clock.t)
+        assert isinstance(be.fault, G1Fault) and be.fault.code == "lowstate_lost"
+        assert "stale_state_s" in str(be.fault) and be.fault.value >= 0.05
+        rec = robot.take("arm_sdk")
+        assert rec is not None and _damping_ok(rec, 2.5)
+        be.write_command(_arm_cmd(), clock.t)
+        assert be.n_cmd_ignored == 1
+        be.advance(clock.t + 2_000_000)
+        assert _damping_ok(robot.take("arm_sdk"), 2.5)
+        with pytest.raises(G1Fault):
+            be.reset_fault(clock.t)
+        assert be.fault is not None  # still latched
+        _connected(robot, be, clock)
+        clock.t += 1
+        robot.publish()
+        time.sleep(0.05)
+        be.reset_fault(clock.t)
+        assert be.fault is None and be.phase == "idle"
+    finally:
+        be.close()
+
+
+def test_motor_fault_bit_on_a_commanded_motor_gives_damping():
+    """A nonzero motorstate on an arm motor latches motor_fault (naming the motor) and sends damping;
+    in arm_sdk mode a leg motor's bit is the robot's controller's business, not a kpid fault."""
+    d = _domain()
+    robot, clock = FakeRobot(d), Clock()
+    be = G1Backend(_params(d), 0.05, 2.0, clock)
+    try:
+        _connected(robot, be, clock)
+        be.write_command(_arm_cmd(), clock.t)
+        robot.take("arm_sdk")
+        robot.publish(fault_motor=3)
+        time.sleep(0.05)
+        be.advance(clock.t)
+        assert be.fault is None
+        robot.publish(fault_motor=18)
+        end = time.monotonic() + 2.0
+        while be.fault is None and time.monotonic() < end:
+            time.sleep(0.01)
+            be.advance(clock.t)
+        assert be.fault is not None and be.fault.code == "motor_fault" and be.fault.value == [18]
+        assert _damping_ok(robot.take("arm_sdk"))
+    finally:
+        be.close()
+
+
+def test_lowcmd_mode_is_refused_unless_legs_hold_measured():
+    """topic = lowcmd without legs = "hold_measured" is refused with the offending value and the gantry
+    warning; with it, all 29 motors are written and the legs hold their measured pose."""
+    d = _domain()
+    with pytest.raises(BackendError) as err:
+        G1Backend(_params(d, topic="lowcmd"), 0.05, 2.0)
+    assert err.value.value == "none" and "GANTRY" in str(err.value) and "hold_measured" in str(err.value)
+    robot, clock = FakeRobot(d), Clock()
+    be = G1Backend(_params(d, topic="lowcmd", legs="hold_measured"), 0.05, 2.0, clock)
+    try:
+        _connected(robot, be, clock, q=0.2)
+        be.write_command(_arm_cmd(), clock.t)
+        rec = robot.take("lowcmd")
+        mc = rec["motor_cmd"]
+        assert mc["mode"][:29].tolist() == [1] * 29 and np.allclose(mc["q"][:15], 0.2) and mc["kp"][:15].tolist() == [100.0] * 15
+        assert float(mc["q"][29]) == 0.0 and robot.take("arm_sdk", 0.05) is None
+    finally:
+        be.close()
+
+
+def test_dds_config_restricts_to_the_interface():
+    """'' leaves DDS defaults; 'lo' gets unicast discovery to 127.0.0.1; bad names are refused."""
+    assert dds_config_xml("") is None
+    lo = dds_config_xml("lo")
+    assert 'NetworkInterface name="lo"' in lo and "127.0.0.1" in lo and "AllowMulticast>false" in lo
+    assert "AllowMulticast" not in dds_config_xml("enp2s0")
+    with pytest.raises(BackendError):
+        dds_config_xml('eth0"/><x')
+
+
+# -- end to end: kpid sim-bridge + G1Backend -------------------------------------------------------------
+
+
+def _bridge(domain: int, duration: float) -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, "-m", "kpid", "sim-bridge", "--domain", str(domain), "--interface", "lo",
+                          "--duration", str(duration)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ready, _, _ = select.select([p.stdout], [], [], 30.0)
+    line = p.stdout.readline() if ready else ""
+    if '"ready"' not in line:
+        p.kill()
+        raise AssertionError(f"sim-bridge did not start: {line!r} {p.stderr.read()}")
+    return p
+
+
+def test_end_to_end_hold_against_the_sim_bridge_and_bad_crc_commands_are_ignored():
+    """kpid sim-bridge on loopback + G1Backend (arm_sdk, not dry run) holding the arms at the measured pose
+    (PD + the measured torque) through the ramps: the simulated arms stay within 5 mrad over 2 s of hold.
+    Then a LowCmd_ with a wrong CRC pulling the left elbow away is ignored (counted by the bridge) while the
+    same command with a correct CRC does move it."""
+    d = _domain()
+    proc = _bridge(d, 20.0)
+    try:
+        g1 = _params(d, ramp_s=0.3)
+        be = G1Backend(g1, 0.1, 2.0)
+        end = time.monotonic() + 5.0
+        while be.read_state() is None:
+            assert time.monotonic() < end, "no LowState from the bridge"
+            time.sleep(0.01)
+        taus, t_last = [], -1
+        end = time.monotonic() + 5.0
+        while len(taus) < 50:  # the arms at rest (the bridge's own arm hold has settled): 50 still samples
+            assert time.monotonic() < end, "the simulated arms do not come to rest"
+            s = be.read_state()
+            if s.tick != t_last:
+                t_last = s.tick
+                taus = taus + [s.tau_est.copy()] if np.abs(s.dq[ARMS]).max() < 0.005 else []
+            time.sleep(0.002)
+        q0 = be.read_state().q.copy()
+        cmd = _arm_cmd()
+        cmd.q[:] = q0
+        cmd.kp[ARMS], cmd.kd[ARMS] = 100.0, 2.0
+        cmd.tau[ARMS] = np.mean(taus, axis=0)[ARMS]
+        t0 = time.monotonic_ns()
+        errs = []
+        while True:
+            now = time.monotonic_ns()
+            be.advance(now)
+            s = be.read_state()
+            be.write_command(cmd, now)
+            if now - t0 > 0.6e9:  # after engage + blend
+                errs.append(np.abs(s.q[ARMS] - q0[ARMS]).max())
+            if now - t0 > 2.6e9:
+                break
+            time.sleep(0.002)
+        assert be.fault is None and be.phase == "run"
+        print(f"end-to-end hold: max |q - q0| = {max(errs) * 1e3:.2f} mrad over {len(errs)} ticks")
+        assert max(errs) < 0.005
+        be.close()
+
+        # a foreign arm_sdk writer: bad CRC ignored, good CRC obeyed
+        dp = participant(d, "lo")
+        w = RawWriter(dp, "rt/arm_sdk", LowCmd_)
+        st = RawReader(dp, "rt/lowstate", LowState_)
+        scodec, ccodec = WireCodec(LOWSTATE_DTYPE), WireCodec(LOWCMD_DTYPE, w.header)
+        srec, crec = scodec.new_record(), ccodec.new_record()
+
+        def elbow() -> float:
+            for _ in range(200):
+                data = st.take_newest()
+                if data is not None and scodec.from_cdr(data, srec):
+                    return float(srec["motor_state"]["q"][18])
+                time.sleep(0.005)
+            raise AssertionError("no state")
+
+        def pull(bad: bool, seconds=0.4) -> float:
+            start = elbow()
+            c = _arm_cmd()
+            c.q[:] = q0
+            c.q[18] = q0[18] + 0.4
+            c.kp[ARMS] = 100.0
+            cv.cmd_to_record(c, crec, 5, fill_crc=False)
+            crec["motor_cmd"]["q"][29] = 1.0
+            cv.fill_cmd_crc(crec)
+            if bad:
+                crec["crc"] ^= 0x10
+            data = ccodec.to_cdr(crec)
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                w.write(data)
+                time.sleep(0.002)
+            return elbow() - start
+
+        moved_bad = pull(bad=True)
+        moved_good = pull(bad=False)
+        assert abs(moved_bad) < 0.005 and moved_good > 0.05
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=10)
+    stats = json.loads(out.strip().splitlines()[-1])
+    print("sim-bridge:", stats)
+    assert stats["cmds_bad_crc"] > 50 and stats["arm_sdk_taken"] > 500
