@@ -38,12 +38,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def write_config(d: Path, port: int, rotate_mb: float | None = None, clamp_s: float | None = None) -> Path:
-    """sim.toml with the test's Zenoh endpoint and log directory (SCHED_FIFO as configured, no mlockall)."""
+def write_config(d: Path, port: int, rotate_mb: float | None = None, clamp_s: float | None = None,
+                 base: str = "sim.toml", extra_toml: str = "") -> Path:
+    """configs/``base`` with the test's Zenoh endpoint and log directory (SCHED_FIFO as configured,
+    no mlockall), plus ``extra_toml`` appended."""
     (d / "logs").mkdir(parents=True, exist_ok=True)
     zc = (REPO / "configs" / "zenoh.json5").read_text().replace("7447", str(port))
     (d / "zenoh.json5").write_text(zc)
-    text = (REPO / "configs" / "sim.toml").read_text()
+    text = (REPO / "configs" / base).read_text()
     text = text.replace('dir = "~/.local/share/kpid/logs"', 'dir = "logs"').replace("mlockall = true", "mlockall = false")
     assert 'dir = "logs"' in text
     if clamp_s is not None:
@@ -53,7 +55,7 @@ def write_config(d: Path, port: int, rotate_mb: float | None = None, clamp_s: fl
         text = text.replace("rotate_mb = 512.0", f"rotate_mb = {rotate_mb}")
         assert f"rotate_mb = {rotate_mb}" in text
     cfg = d / "kpid.toml"
-    cfg.write_text(text)
+    cfg.write_text(text + extra_toml)
     return cfg
 
 
@@ -61,10 +63,10 @@ class Daemon:
     """A ``kpid run`` subprocess (own session / process group) and a plain Zenoh client to it."""
 
     def __init__(self, d: Path, robot: str, *extra: str, env: dict | None = None, rotate_mb: float | None = None,
-                 clamp_s: float | None = None):
+                 clamp_s: float | None = None, base: str = "sim.toml", extra_toml: str = ""):
         self.dir, self.robot = d, robot
         self.port = free_port()
-        self.cfg = write_config(d, self.port, rotate_mb, clamp_s)
+        self.cfg = write_config(d, self.port, rotate_mb, clamp_s, base, extra_toml)
         self.out = open(d / "daemon.out", "w")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "kpid", "run", "--config", str(self.cfg), "--robot", robot, *extra],

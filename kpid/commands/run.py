@@ -38,10 +38,16 @@ def run(args: argparse.Namespace) -> int:
 
     overrides = {"robot": args.robot} if args.robot else {}
     cfg = load_config(args.config, overrides=overrides or None)
-    if cfg.backend != "mujoco":
-        print(f"kpid run: backend {cfg.backend!r} is not available in this build (use backend = \"mujoco\")",
-              file=sys.stderr)
-        return 2
+    if cfg.backend == "g1":
+        if args.demo or args.viewer:
+            print("kpid run: --demo and --viewer need the simulated robot (backend = \"mujoco\"); this config "
+                  "drives a real G1 (backend = \"g1\")", file=sys.stderr)
+            return 2
+        try:
+            import cyclonedds  # noqa: F401
+        except ImportError:
+            print("kpid run: backend \"g1\" needs Cyclone DDS: pip install 'kpid[g1]'", file=sys.stderr)
+            return 2
     if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         print("kpid run: --viewer needs a display (DISPLAY or WAYLAND_DISPLAY is not set)", file=sys.stderr)
         return 2

@@ -22,6 +22,7 @@ import numpy as np
 from kpid.backend.lowlevel import LowCmd
 from kpid.daemon import layout as L
 from kpid.daemon.convert import damping_arms, rec_to_cmd, state_to_rec
+from kpid.daemon.events import EventSink
 from kpid.daemon.logrec import BIN, TOPIC_ID, WRENCH_GT, push_miss
 from kpid.daemon.proc import Child
 from kpid.daemon.seqlock import Record
@@ -46,10 +47,10 @@ MAX_CATCHUP = 5
 class BackendChild(Child):
     name = "backend"
 
-    def run(self) -> int:
+    def _open_mujoco(self):
         from kpid.backend.mujoco_backend import MujocoBackend
 
-        cfg, spec, sh = self.cfg, self.spec, self.sh
+        cfg, spec = self.cfg, self.spec
         inst = None
         if spec.demo:
             from kpid.sim.tasks import get_task
@@ -66,6 +67,20 @@ class BackendChild(Child):
             import mujoco.viewer
 
             viewer = mujoco.viewer.launch_passive(be.mj_model, be.mj_data)
+        return be, inst, viewer, t0
+
+    def run(self) -> int:
+        cfg, sh = self.cfg, self.sh
+        if cfg.backend == "g1":
+            from kpid.backend.g1.backend import G1Backend
+
+            be, inst, viewer, t0 = G1Backend.from_config(cfg), None, None, time.monotonic_ns()
+            sim = False
+        else:
+            be, inst, viewer, t0 = self._open_mujoco()
+            sim = True
+        g1_fault = None
+        imp_mode = None
         self.realtime()
         period = int(round(1e9 / cfg.sim.link_hz))
         st_rec = sh.lowstate.layout.record()
@@ -86,6 +101,7 @@ class BackendChild(Child):
         k = 0
         lowcmd = sh.lowcmd
         next_view = 0
+        events = EventSink(sh.events["backend"], log)
         be.advance(time.monotonic_ns())  # simulate the set-up time: start the loop in step with the clock
         self.ready()
         be.advance(time.monotonic_ns())
@@ -100,7 +116,7 @@ class BackendChild(Child):
             # is slower than real time (contact-heavy moments) the simulation lags the clock and
             # its LowState ages (the impedance process sees stale state) instead of the backend
             # taking the core in ever longer catch-up steps
-            be.advance(min(now, be.t_ns + MAX_CATCHUP * period))
+            be.advance(min(now, be.t_ns + MAX_CATCHUP * period) if sim else now)
             s = be.read_state()
             if s is not None and s.tick != last_tick:
                 last_tick = s.tick
@@ -129,19 +145,21 @@ class BackendChild(Child):
                 applied_kind = "host"
                 damping_ns = (damping_ns or now) if lowcmd.local.get_int("damping") else 0
                 override_ns = 0
-            t_sim = (be.t_ns - t0) * 1e-9
+            t_sim = (be.t_ns - t0) * 1e-9 if sim else (now - t0) * 1e-9
             if inst is not None:
                 inst.update(be, t_sim)
-            if k % 5 == 0:
+            if sim and k % 5 == 0:
                 gt["left"][:] = be.palm_wrench_truth("left")
                 gt["right"][:] = be.palm_wrench_truth("right")
                 log.push(TOPIC_ID["/wrench_ground_truth"], now, gt.raw, BIN)
+            if not sim and k % 5 == 0:
+                g1_fault, imp_mode = self._g1_watch(be, events, now, g1_fault, imp_mode)
             if inst is not None and k % 50 == 0:
                 self._task_status(inst, be, t_sim)
             if demo is not None and not demo.done and k % 5 == 0:
                 self._demo_step(demo, inst, be, now, t_sim)
             bst["t_ns"][0] = now
-            bst["sim_t_ns"][0] = be.t_ns - t0
+            bst["sim_t_ns"][0] = (be.t_ns - t0) if sim else 0
             bst["override_applied_ns"][0] = override_ns
             bst["cmd_seq_applied"][0] = lowcmd.local.get_int("seq")
             bst["own_damping"][0] = int(applied_kind == "own")
@@ -162,6 +180,26 @@ class BackendChild(Child):
             viewer.close()
         be.close()
         return 0
+
+    def _g1_watch(self, be, events: EventSink, now: int, seen, imp_mode):
+        """100 Hz, real G1: report the backend's own latched damping stop once (a ``fault`` event
+        with ``source: backend``), and when the user resets the daemon (the impedance process
+        leaves ``fault``), clear the backend's latch too — it refuses while the cause persists,
+        which is reported. Returns the (fault, impedance mode) seen."""
+        f = be.fault
+        if f is not None and f is not seen:
+            events.emit("fault", now, None, f"G1 backend damping stop: {f}",
+                        {"source": "backend", "code": getattr(f, "code", ""), "damping_ns": now})
+        imp = self.sh.imp
+        imp.read()
+        mode = imp.local.get_int("mode")
+        if imp_mode == L.MODE_CODE["fault"] and mode != L.MODE_CODE["fault"] and be.fault is not None:
+            try:
+                be.reset_fault(now)
+            except Exception as exc:  # noqa: BLE001 - the cause is still there: say so, stay damped
+                events.emit("fault", now, None, f"G1 backend stays in its damping stop: {exc}",
+                            {"source": "backend", "code": getattr(exc, "code", "")})
+        return be.fault, mode
 
     def _task_status(self, inst, be, t_sim: float) -> None:
         try:

@@ -49,7 +49,7 @@ LOOPS: tuple[str, ...] = ("backend", "impedance", "estimator", "adaptation")
 """Processes whose death or silence is a fault (the arms go to damping)."""
 TIMED: tuple[str, ...] = ("backend", "impedance", "estimator", "adaptation", "gateway", "logger")
 LOG_PRODUCERS: tuple[str, ...] = ("supervisor", "backend", "impedance", "estimator", "adaptation", "gateway")
-EVENT_PRODUCERS: tuple[str, ...] = ("supervisor", "impedance", "adaptation")
+EVENT_PRODUCERS: tuple[str, ...] = ("supervisor", "backend", "impedance", "adaptation")
 
 MODE_CODE = {m: i for i, m in enumerate(MODES)}  # idle 0, hold 1, active 2, fault 3
 CMD_CODE = {c: i + 1 for i, c in enumerate(MODE_COMMANDS)}  # enable 1, hold 2, stop 3, reset 4
@@ -147,7 +147,7 @@ DEMO_BYTES = 1 << 18
 RING_BYTES = {
     "log_supervisor": 1 << 18, "log_backend": 1 << 22, "log_impedance": 1 << 22, "log_estimator": 1 << 20,
     "log_adaptation": 1 << 21, "log_gateway": (1 << 22) + (1 << 21),
-    "ev_supervisor": 1 << 18, "ev_impedance": 1 << 18, "ev_adaptation": 1 << 18,
+    "ev_supervisor": 1 << 18, "ev_backend": 1 << 16, "ev_impedance": 1 << 18, "ev_adaptation": 1 << 18,
 }
 
 

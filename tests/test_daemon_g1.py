@@ -1,0 +1,86 @@
+"""The daemon on backend "g1": ``kpid run`` with a G1 config drives the MuJoCo G1 served over the
+G1's own DDS interface by ``kpid sim-bridge`` (loopback, a private DDS domain), as it would the
+robot: it reaches hold on the measured pose and keeps the arms there, a contract runs, and losing
+the robot's LowState ends in damping with a fault event from both the kernel and the backend."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cyclonedds")
+zenoh = pytest.importorskip("zenoh")
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_daemon import EXAMPLES, Daemon  # noqa: E402
+
+
+def _bridge(d: Path, domain: int) -> subprocess.Popen:
+    out = open(d / "bridge.out", "w")
+    return subprocess.Popen([sys.executable, "-m", "kpid", "sim-bridge", "--domain", str(domain), "--interface", "lo"],
+                            stdout=out, stderr=subprocess.STDOUT, start_new_session=True, cwd=d)
+
+
+@pytest.fixture
+def g1(tmp_path):
+    domain = 10 + os.getpid() % 200
+    bridge = _bridge(tmp_path, domain)
+    extra = (f'\n[g1]\ndomain_id = {domain}\ninterface = "lo"\ndry_run = false\n')
+    d = Daemon(tmp_path, f"g1t{os.getpid() % 100000}", "--no-log", base="g1.toml", extra_toml=extra)
+    # a shared 2-core VM stalls for tens of ms at times: 0.2 s of lost LowState, not the robot's 50 ms
+    text = d.cfg.read_text().replace("stale_state_s = 0.05", "stale_state_s = 0.2")
+    assert "stale_state_s = 0.2" in text
+    d.cfg.write_text(text)
+    try:
+        d.connect()
+        yield d, bridge
+    finally:
+        d.kill()
+        if bridge.poll() is None:
+            os.killpg(bridge.pid, signal.SIGKILL)
+            bridge.wait(10)
+
+
+def test_daemon_on_the_g1_backend_holds_runs_a_contract_and_damps_when_the_robot_goes_quiet(g1):
+    d, bridge = g1
+    st = d.get("status")
+    assert st["backend"] == "g1", st
+    t_end = time.monotonic() + 30
+    while d.get("status")["mode"] != "hold" and time.monotonic() < t_end:
+        time.sleep(0.2)
+    assert d.get("status")["mode"] == "hold", d.output()
+    time.sleep(3.0)  # through the backend's ramp-in
+    n0 = len(d.states)
+    time.sleep(1.0)
+    right = np.array([s["hands"]["right"]["palm_pos_m"] for s in d.states[n0:]])
+    assert len(right) > 50  # the state streams at ~100 Hz
+    assert float(np.ptp(right, axis=0).max()) < 0.01  # holding: the palm moves less than 1 cm
+    # a contract runs on the robot: the winch example's circle advances
+    n_ev = len(d.events)
+    reply = d.get("contract/submit", (EXAMPLES / "winch_contract.json").read_bytes())
+    assert reply["accepted"], reply
+    d.wait_event("applied", n_ev, timeout=10)
+    time.sleep(2.0)
+    mine = [s for s in d.states if s["contract_id"] == "winch-1"]
+    assert mine and mine[-1]["phase_s"] > 0.5
+    # the robot goes quiet: the kernel faults on the stale LowState, the backend latches damping
+    n_ev = len(d.events)
+    os.killpg(bridge.pid, signal.SIGKILL)
+    bridge.wait(10)
+    ev = d.wait_event("fault", n_ev, timeout=10)
+    t_end = time.monotonic() + 5
+    sources = set()
+    while time.monotonic() < t_end and len(sources) < 2:
+        sources = {e["detail"].get("source") for e in d.events[n_ev:] if e["kind"] == "fault"}
+        time.sleep(0.1)
+    assert {"impedance", "backend"} <= sources, [e for e in d.events[n_ev:] if e["kind"] == "fault"]
+    assert d.get("status")["mode"] == "fault"
+    assert ev["reason"]
