@@ -5,7 +5,6 @@ the robot's LowState ends in damping with a fault event from both the kernel and
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess

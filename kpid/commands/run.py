@@ -43,9 +43,9 @@ def run(args: argparse.Namespace) -> int:
             print("kpid run: --demo and --viewer need the simulated robot (backend = \"mujoco\"); this config "
                   "drives a real G1 (backend = \"g1\")", file=sys.stderr)
             return 2
-        try:
-            import cyclonedds  # noqa: F401
-        except ImportError:
+        import importlib.util
+
+        if importlib.util.find_spec("cyclonedds") is None:
             print("kpid run: backend \"g1\" needs Cyclone DDS: pip install 'kpid[g1]'", file=sys.stderr)
             return 2
     if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
