@@ -262,6 +262,7 @@ def test_winch_example_submitted_as_raw_json_is_accepted_and_the_phase_advances(
     assert st["robot"] == daemon.robot and st["backend"] == "mujoco" and st["mode"] == "hold"
     assert {"impedance", "estimator", "adaptation", "backend", "gateway", "logger"} <= set(st["loops"])
     assert st["versions"]["kpid"] and st["log_file"].endswith(".mcap")
+    assert st["backend_info"]["sim_time_s"] > 0.0 and "realtime_lag_ms" in st["backend_info"]
     sl = st["loops"]["impedance"]["slack"]  # time left to the 2 ms deadline at the end of a tick
     assert sl["min_us"] <= sl["p1_us"] <= sl["p50_us"] < 2000.0 and sl["p50_us"] > 0.0
     assert st["loops"]["impedance"]["lateness_p99_us"] >= 0.0 and st["loops"]["impedance"]["stalls"] >= 0

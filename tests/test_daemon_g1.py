@@ -57,6 +57,9 @@ def test_daemon_on_the_g1_backend_holds_runs_a_contract_and_damps_when_the_robot
         time.sleep(0.2)
     assert d.get("status")["mode"] == "hold", d.output()
     time.sleep(3.0)  # through the backend's ramp-in
+    bi = d.get("status")["backend_info"]
+    assert bi["dry_run"] is False and bi["mode"] == "arm_sdk" and bi["phase"] in ("blend", "run"), bi
+    assert bi["states"] > 500 and bi["states_bad_crc"] == 0 and bi["fault_code"] is None
     n0 = len(d.states)
     time.sleep(1.0)
     right = np.array([s["hands"]["right"]["palm_pos_m"] for s in d.states[n0:]])

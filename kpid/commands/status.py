@@ -26,12 +26,29 @@ def _uptime(s: float) -> str:
     return f"{h}:{m:02d}:{sec:02d} ({s:.0f} s)"
 
 
+def _backend_detail(info: dict) -> str:
+    """A short summary of the backend's own report (real G1: dry run, mode, phase, faults, drops)."""
+    if not info:
+        return ""
+    parts = []
+    if "dry_run" in info:
+        parts.append("DRY RUN (sends nothing)" if info["dry_run"] else "live")
+    for key, label in (("mode", ""), ("phase", "phase "), ("blend_weight", "weight "), ("states", "states "),
+                       ("states_bad_crc", "bad CRC "), ("sim_time_s", "sim t "), ("realtime_lag_ms", "lag ms ")):
+        v = info.get(key)
+        if v is not None:
+            parts.append(f"{label}{v:.2f}" if isinstance(v, float) else f"{label}{v}")
+    if info.get("fault_code"):
+        parts.append(f"STOPPED: {info['fault_code']}: {info.get('fault_reason') or ''}")
+    return " (" + ", ".join(parts) + ")" if parts else ""
+
+
 def format_status(st) -> str:
     """The Status as a readable table."""
     rows = [
         ("mode", st.mode),
         ("robot", st.robot),
-        ("backend", st.backend),
+        ("backend", st.backend + _backend_detail(st.backend_info)),
         ("model", st.model_path),
         ("contract", st.contract_id or "-"),
         ("uptime", _uptime(st.uptime_s)),

@@ -156,6 +156,8 @@ class BackendChild(Child):
                 g1_fault, imp_mode = self._g1_watch(be, events, now, g1_fault, imp_mode)
             if inst is not None and k % 50 == 0:
                 self._task_status(inst, be, t_sim)
+            if k % 50 == 25:
+                self._backend_info(be, sim, now, t_sim)
             if demo is not None and not demo.done and k % 5 == 0:
                 self._demo_step(demo, inst, be, now, t_sim)
             bst["t_ns"][0] = now
@@ -200,6 +202,17 @@ class BackendChild(Child):
                 events.emit("fault", now, None, f"G1 backend stays in its damping stop: {exc}",
                             {"source": "backend", "code": getattr(exc, "code", "")})
         return be.fault, mode
+
+    def _backend_info(self, be, sim: bool, now: int, t_sim: float) -> None:
+        """10 Hz: what the backend says of itself, for the status (flat JSON)."""
+        if sim:
+            info = {"sim_time_s": round(t_sim, 3), "realtime_lag_ms": round((now - be.t_ns) * 1e-6, 3)}
+        else:
+            info = dict(be.stats())
+            f = info.pop("fault", None)
+            info["fault_code"] = None if not f else str(f.get("code"))
+            info["fault_reason"] = None if not f else str(f.get("reason"))
+        self.sh.backend_info.write(json.dumps(info).encode())
 
     def _task_status(self, inst, be, t_sim: float) -> None:
         try:

@@ -292,7 +292,13 @@ class GatewayChild(Child):
         cid = json.loads(info).get("contract_id") if info else None
         _, li = sh.loginfo.read_bytes()
         log_file = json.loads(li).get("file") if li else None
-        st = status(self.cfg, sh, self.mode(), cid, self.rates, self.started_ns, self.spec.model_label, log_file, self.vers)
+        _, bi = sh.backend_info.read_bytes()
+        try:
+            binfo = {k: v for k, v in json.loads(bi).items() if isinstance(v, (str, int, float, bool)) or v is None} if bi else {}
+        except ValueError:
+            binfo = {}
+        st = status(self.cfg, sh, self.mode(), cid, self.rates, self.started_ns, self.spec.model_label, log_file, self.vers,
+                    binfo)
         q.reply(self.keys.status, encode(st))
 
     def _q_mode(self, q) -> None:

@@ -19,6 +19,7 @@ region             writer       content                                     read
 ``mode_req``       gateway      JSON mode command request                   supervisor
 ``mode_rep``       supervisor   JSON reply to it                            gateway
 ``task``           backend      JSON demo-task status (10 Hz)               supervisor, gateway
+``backend_info``   backend      JSON backend details for status (10 Hz)     gateway
 ``demo``           backend      the demo task's contract (JSON)             gateway
 ``loginfo``        logger       JSON: current file, records, drops          supervisor, gateway
 ``beats``          each proc    heartbeat row per process                   supervisor, gateway
@@ -170,6 +171,7 @@ def regions() -> dict[str, int]:
         "mode_req": SeqlockSlot.size_for(JSON_SMALL),
         "mode_rep": SeqlockSlot.size_for(JSON_SMALL),
         "task": SeqlockSlot.size_for(JSON_SMALL),
+        "backend_info": SeqlockSlot.size_for(JSON_SMALL),
         "demo": SeqlockSlot.size_for(DEMO_BYTES),
         "loginfo": SeqlockSlot.size_for(JSON_SMALL),
         "beats": 8 * BEAT_WORDS * len(PROCS),
@@ -204,6 +206,7 @@ class Shared:
         self.mode_req = SeqlockSlot(b("mode_req"))
         self.mode_rep = SeqlockSlot(b("mode_rep"))
         self.task = SeqlockSlot(b("task"))
+        self.backend_info = SeqlockSlot(b("backend_info"))
         self.demo = SeqlockSlot(b("demo"))
         self.loginfo = SeqlockSlot(b("loginfo"))
         self.beats = arena.array("beats", np.int64, (len(PROCS), BEAT_WORDS))

@@ -76,3 +76,13 @@ class Status(Message, kw_only=True):
         ),
     ] = msgspec.field(default_factory=dict)
     uptime_s: Annotated[float, msgspec.Meta(description="Time since the daemon started [s].", examples=[42.5])] = 0.0
+    backend_info: Annotated[
+        dict[str, str | int | float | bool | None],
+        msgspec.Meta(
+            description="What the backend says of itself. Simulator: `sim_time_s`, `realtime_lag_ms`. Real G1: `mode` "
+            "(arm_sdk | lowcmd), `dry_run`, `phase` (idle | engage | blend | run | stopping | stopped), `blend_weight`, "
+            "`fault_code` / `fault_reason` (null unless its damping stop is latched), counters of states received and "
+            "dropped (bad CRC, undecodable) and of commands not sent (dry run, before the first state, while stopped).",
+            examples=[{"mode": "arm_sdk", "dry_run": True, "phase": "idle", "states": 1200, "states_bad_crc": 0}],
+        ),
+    ] = msgspec.field(default_factory=dict)
