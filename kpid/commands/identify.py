@@ -13,10 +13,9 @@ vs identified values), ``residual_all_samples_before_nm`` / ``_after_nm`` (stand
 
 Backend: the embedded MuJoCo G1 (``--seed`` picks the simulated robot; use one that is not an
 evaluation seed, e.g. the default 1000, so the identified numbers are not tuned to the robots
-they are scored on). The G1 DDS backend does not exist yet; the collector
-(:func:`kpid.ident.collect.collect`) needs only the backend interface (advance, read_state,
-write_command), so it will run there unchanged. On a real robot, stand it with the arms free
-to move (nothing within reach) before identifying.
+they are scored on). On a real G1 (``backend = "g1"``, ``[g1] dry_run = false``) the same
+collector runs in real time through the G1 backend (``kpid.ident.identify.identify_on_g1``);
+stand the robot with the arms free to move (nothing within reach) and confirm with ``--yes``.
 """
 
 from __future__ import annotations
@@ -38,13 +37,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--eps", choices=("auto", "keep", "best"), default="auto",
                    help="velocity_eps_rad_s: auto (default) keeps the configured value unless a scanned one fits "
                         "the slow and still samples >10%% better; keep; best")
+    p.add_argument("--yes", action="store_true",
+                   help="on a real G1 (backend g1): confirm the arms are clear to move through the excitation")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(run=run)
 
 
-def _command_line(args: argparse.Namespace) -> str:
-    parts = ["kpid", "identify", "--seed", str(args.seed), "--seconds", f"{args.seconds:g}"]
+def _command_line(args: argparse.Namespace, backend: str = "mujoco") -> str:
+    parts = ["kpid", "identify"] + (["--seed", str(args.seed)] if backend == "mujoco" else ["--yes"])
+    parts += ["--seconds", f"{args.seconds:g}"]
     if args.config:
         parts += ["--config", args.config]
     if args.eps != "auto":
@@ -54,12 +56,13 @@ def _command_line(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from kpid.config import load_config
-    from kpid.ident.identify import identify_in_sim
+    from kpid.ident.identify import identify_in_sim, identify_on_g1
     from kpid.ident.report import estimator_toml, identification_dict
 
     cfg = load_config(args.config)
-    if cfg.backend != "mujoco":
-        print(f"kpid identify: backend {cfg.backend!r} is not available in this build (use backend = \"mujoco\")",
+    if cfg.backend == "g1" and not args.yes:
+        print("kpid identify: on a real G1 this moves both arms through a slow excitation (up to 1 rad/s, "
+              f"{args.seconds:g} s plus a ramp-in). Stand the robot with the arms clear, then add --yes.",
               file=sys.stderr)
         return 2
     if not args.seconds > 0.0:
@@ -72,14 +75,16 @@ def run(args: argparse.Namespace) -> int:
             print(f"\rkpid identify: collecting {100 * frac:5.1f} %", end="", file=sys.stderr, flush=True)
 
     try:
-        ident = identify_in_sim(cfg, seconds=args.seconds, seed=args.seed, progress=progress,
-                                eps=args.eps)
+        if cfg.backend == "g1":
+            ident = identify_on_g1(cfg, seconds=args.seconds, progress=progress, eps=args.eps)
+        else:
+            ident = identify_in_sim(cfg, seconds=args.seconds, seed=args.seed, progress=progress, eps=args.eps)
     except ValueError as exc:
         print(f"\nkpid identify: {exc}" if show else f"kpid identify: {exc}", file=sys.stderr)
         return 1
     if show:
         print(file=sys.stderr)
-    toml = estimator_toml(ident, _command_line(args))
+    toml = estimator_toml(ident, _command_line(args, cfg.backend))
     if args.output:
         Path(args.output).write_text(toml)
     if args.json:

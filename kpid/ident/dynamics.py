@@ -73,6 +73,22 @@ def filtered_derivative(x: np.ndarray, dt: float, window_s: float) -> np.ndarray
     return savgol_filter(x, n, 3, deriv=1, delta=dt, axis=0)
 
 
+def resample_uniform(data: IdentData, dt: float) -> IdentData:
+    """``data`` linearly interpolated onto a uniform grid of step ``dt`` [s] over its time span
+    (the derivative filter needs uniform samples; the excitation is slow, ≤ 1 rad/s, so a gap of a
+    few samples interpolates well). Quaternions are interpolated componentwise and renormalised."""
+    t = data.t_s
+    grid = t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1)
+
+    def interp(x):
+        return np.column_stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])])
+
+    quat = interp(data.imu_quat_wxyz)
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return IdentData(t_s=grid, q=interp(data.q), dq=interp(data.dq), tau_est=interp(data.tau_est),
+                     imu_quat_wxyz=quat, imu_gyro_rad_s=interp(data.imu_gyro_rad_s), q_ref=interp(data.q_ref))
+
+
 def model_torque(rm, data: IdentData, window_s: float = 0.08, edge_s: float = 0.5,
                  tau_cutoff_hz: float | None = 5.0) -> ModelTorque:
     """RNEA of the recorded motion and the low-passed motor torque (see the module docstring);
@@ -82,8 +98,11 @@ def model_torque(rm, data: IdentData, window_s: float = 0.08, edge_s: float = 0.
         raise ValueError(f"record too short: {n} samples")
     dts = np.diff(data.t_s)
     dt = float(np.median(dts))
-    if not (dt > 0.0) or np.max(np.abs(dts - dt)) > 0.5 * dt:
-        raise ValueError(f"samples are not uniformly spaced (median dt {dt} s, max deviation {np.max(np.abs(dts - dt))} s)")
+    if not (dt > 0.0) or np.any(dts <= 0.0):
+        raise ValueError(f"sample times must increase (median dt {dt} s)")
+    if np.max(np.abs(dts - dt)) > 0.5 * dt:
+        raise ValueError(f"samples are not uniformly spaced (median dt {dt} s, max deviation "
+                         f"{np.max(np.abs(dts - dt))} s): resample_uniform() them first")
     ddq = filtered_derivative(data.dq, dt, window_s)
     dw = filtered_derivative(data.imu_gyro_rad_s, dt, window_s)
     model = rm.model

@@ -33,7 +33,7 @@ import msgspec
 import numpy as np
 
 from kpid.ident.collect import CollectParams, IdentData, collect
-from kpid.ident.dynamics import model_torque
+from kpid.ident.dynamics import model_torque, resample_uniform
 from kpid.ident.excitation import Excitation, ExcitationParams
 from kpid.ident.fit import ActuatorFit, fit_actuator, fit_input, residual_rms
 from kpid.kernel.estimator import EstimatorParams
@@ -73,6 +73,18 @@ class Identification:
     data: IdentData | None = field(default=None, repr=False)
 
 
+def uniform_in_time(data: IdentData) -> IdentData:
+    """``data`` itself when its samples are uniformly spaced (the simulator, in lockstep), else
+    resampled onto its median step (a real robot's LowState arrives with jitter and gaps)."""
+    if len(data) < 3:
+        return data
+    dts = np.diff(data.t_s)
+    dt = float(np.median(dts))
+    if dt > 0.0 and np.max(np.abs(dts - dt)) <= 0.5 * dt:
+        return data
+    return resample_uniform(data, dt)
+
+
 def fit_record(rm, data: IdentData, prior: EstimatorParams, *, min_speed_rad_s: float = 0.1,
                eps: str = "auto", eps_gain: float = 0.1, tau_cutoff_hz: float = 5.0,
                sim_seed: int | None = None, keep_data: bool = False) -> Identification:
@@ -83,6 +95,7 @@ def fit_record(rm, data: IdentData, prior: EstimatorParams, *, min_speed_rad_s: 
     """
     if eps not in ("auto", "keep", "best"):
         raise ValueError(f"eps: must be 'auto', 'keep' or 'best', got {eps!r}")
+    data = uniform_in_time(data)
     mt = model_torque(rm, data, tau_cutoff_hz=tau_cutoff_hz)
     inp = fit_input(rm, data, mt, min_speed_rad_s)
     scan: dict[float, float] = {}
@@ -120,7 +133,8 @@ def fit_record(rm, data: IdentData, prior: EstimatorParams, *, min_speed_rad_s: 
 
 def identify_on_backend(backend, rm, prior: EstimatorParams, *, seconds: float = 60.0,
                         excitation: ExcitationParams | None = None, collect_params: CollectParams | None = None,
-                        body_command=None, progress=None, **fit_kw) -> Identification:
+                        body_command=None, progress=None, wait_until=None, t0_ns: int | None = None,
+                        **fit_kw) -> Identification:
     """Check the excitation against ``rm``'s joint limits, run it on ``backend``
     (:func:`kpid.ident.collect.collect`), fit (:func:`fit_record`, ``fit_kw`` passed on)."""
     if not (math.isfinite(seconds) and seconds > 0.0):
@@ -129,7 +143,8 @@ def identify_on_backend(backend, rm, prior: EstimatorParams, *, seconds: float =
     exc.check_limits({h: rm.q_lower_motor[rm.arm_motor_idx[h]] for h in HANDS},
                      {h: rm.q_upper_motor[rm.arm_motor_idx[h]] for h in HANDS})
     cp = collect_params if collect_params is not None else CollectParams(seconds=seconds)
-    data = collect(backend, exc, rm, cp, body_command=body_command, progress=progress)
+    data = collect(backend, exc, rm, cp, body_command=body_command, progress=progress, wait_until=wait_until,
+                   t0_ns=t0_ns)
     return fit_record(rm, data, prior, **fit_kw)
 
 
@@ -155,5 +170,48 @@ def identify_in_sim(cfg, *, seconds: float = 60.0, seed: int = 1000, rm=None, pr
             be, rm, cfg.estimator, seconds=seconds, excitation=ExcitationParams(seed=int(seed)),
             collect_params=CollectParams(seconds=seconds, control_hz=cfg.rates.impedance_hz),
             body_command=body, progress=progress, sim_seed=int(seed), **fit_kw)
+    finally:
+        be.close()
+
+
+def identify_on_g1(cfg, *, seconds: float = 60.0, rm=None, progress=None, state_timeout_s: float = 2.0,
+                   **fit_kw) -> Identification:
+    """Identify on the real G1 (``cfg.backend == "g1"``, ``[g1]``) in real time: the excitation runs
+    through :class:`kpid.backend.g1.backend.G1Backend` (``arm_sdk``: the robot's own controller keeps
+    the legs), paced on the monotonic clock. The approach and settle are lengthened to cover the
+    backend's ramp-in (2 × ``ramp_s``), so no sample is recorded while the command is still being
+    blended in. Refuses a ``dry_run`` configuration (the arms must move) and a robot that sends no
+    LowState within ``state_timeout_s``. The backend ramps out and closes at the end."""
+    import time
+
+    from kpid.backend.g1.backend import G1Backend
+    from kpid.robot_model import RobotModel
+
+    if cfg.g1.dry_run:
+        raise ValueError("[g1] dry_run = true: identification moves the arms; set dry_run = false (arms clear)")
+    rm = rm if rm is not None else RobotModel.from_config(cfg)
+    be = G1Backend.from_config(cfg)
+    try:
+        t_end = time.monotonic() + state_timeout_s
+        while be.read_state() is None:
+            if time.monotonic() > t_end:
+                raise ValueError(f"no LowState from the robot within {state_timeout_s:g} s "
+                                 f"(DDS domain {cfg.g1.domain_id}, interface {cfg.g1.interface or 'default'!r})")
+            be.advance(time.monotonic_ns())
+            time.sleep(0.002)
+
+        def wait_until(t_ns: int) -> None:
+            dt = (t_ns - time.monotonic_ns()) * 1e-9
+            if dt > 0.0:
+                time.sleep(dt)
+
+        ramp = 2.0 * float(cfg.g1.ramp_s)
+        cp = CollectParams(seconds=seconds, control_hz=cfg.rates.impedance_hz, approach_s=max(2.0, ramp + 1.0),
+                           settle_s=1.0)
+        out = identify_on_backend(be, rm, cfg.estimator, seconds=seconds, collect_params=cp, progress=progress,
+                                  wait_until=wait_until, t0_ns=time.monotonic_ns(), **fit_kw)
+        if be.fault is not None:
+            raise ValueError(f"the G1 backend stopped during the excitation: {be.fault}")
+        return out
     finally:
         be.close()
