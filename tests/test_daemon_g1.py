@@ -5,6 +5,7 @@ the robot's LowState ends in damping with a fault event from both the kernel and
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -86,3 +87,37 @@ def test_daemon_on_the_g1_backend_holds_runs_a_contract_and_damps_when_the_robot
     assert {"impedance", "backend"} <= sources, [e for e in d.events[n_ev:] if e["kind"] == "fault"]
     assert d.get("status")["mode"] == "fault"
     assert ev["reason"]
+
+
+def test_daemon_in_dry_run_reads_the_robot_and_sends_it_nothing(tmp_path):
+    """``[g1] dry_run = true`` (the shipped default): the daemon runs on the robot's LowState (hold,
+    state published, status says DRY RUN) and the robot receives not one command."""
+    domain = 10 + (os.getpid() + 97) % 200
+    out = open(tmp_path / "bridge.out", "w")
+    bridge = subprocess.Popen([sys.executable, "-m", "kpid", "sim-bridge", "--domain", str(domain), "--interface", "lo",
+                               "--duration", "12"], stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                              cwd=tmp_path)
+    d = Daemon(tmp_path, f"g1d{os.getpid() % 100000}", "--no-log", base="g1.toml",
+               extra_toml=f'\n[g1]\ndomain_id = {domain}\ninterface = "lo"\n')
+    text = d.cfg.read_text().replace("stale_state_s = 0.05", "stale_state_s = 0.2")
+    d.cfg.write_text(text)
+    try:
+        d.connect()
+        t_end = time.monotonic() + 20
+        while d.get("status")["mode"] != "hold" and time.monotonic() < t_end:
+            time.sleep(0.2)
+        st = d.get("status")
+        assert st["mode"] == "hold" and st["backend_info"]["dry_run"] is True, st["backend_info"]
+        time.sleep(2.0)
+        bi = d.get("status")["backend_info"]
+        assert bi["states"] > 500 and bi["cmds_dry_run"] > 500 and bi["published"] == 0, bi
+        assert d.states and d.states[-1]["hands"]["right"]["palm_pos_m"] != [0.0, 0.0, 0.0]
+        bridge.wait(30)
+        counts = [json.loads(line) for line in (tmp_path / "bridge.out").read_text().splitlines() if line.startswith("{")][-1]
+        assert counts["states_published"] > 2000
+        assert counts["arm_sdk_taken"] == 0 and counts["lowcmd_taken"] == 0, counts
+    finally:
+        d.kill()
+        if bridge.poll() is None:
+            os.killpg(bridge.pid, signal.SIGKILL)
+            bridge.wait(10)
