@@ -322,7 +322,7 @@ class ImpedanceChild(Child):
                 self._set_mode("idle", now, "stop command")
         elif cmd == "reset":
             if m != "fault":
-                reason = f"not in fault ({m})"
+                reason = "nothing to reset: not in fault"
             elif self.ctl.get_int("fault_active"):
                 ok, reason = False, "the supervisor still reports the fault"
             else:
