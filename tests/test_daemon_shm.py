@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from kpid.daemon.ring import Ring
-from kpid.daemon.seqlock import Layout, Record, RecordSlot, SeqlockSlot
+from kpid.daemon.seqlock import Layout, RecordSlot, SeqlockSlot
 from kpid.daemon import seqlock as sl
 from kpid.daemon.shm import Arena, ShmError, plan_regions, remove_stale
 

@@ -16,7 +16,6 @@ import pytest
 
 pytest.importorskip("cyclonedds", reason="cyclonedds (the `g1` extra) is not installed")
 
-import msgspec  # noqa: E402
 
 from kpid.backend.base import BackendError  # noqa: E402
 from kpid.backend.g1 import convert as cv  # noqa: E402
