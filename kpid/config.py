@@ -155,8 +155,12 @@ class G1Config(_Section):
     ON A GANTRY ONLY, the robot cannot balance). ``dry_run``: read only, never write a command.
     ``ramp_s``: the arm_sdk blend weight ramp (0→1 at start, 1→0 at stop) and the ramp from
     holding the measured pose to kpid's command. ``hold_*``: gains of that hold (arms);
-    ``legs_*``: of the legs/waist hold in lowcmd mode. Damping stop gain: ``safety.damping_kd_nms_rad``;
-    lost-state time: ``safety.stale_state_s``.
+    ``legs_*``: of the legs/waist hold in lowcmd mode. ``legs = "tracker"`` (lowcmd only): a
+    whole-body tracker publishes its LowCmd_ on ``tracker_topic`` instead of ``rt/lowcmd``, and kpid,
+    the single writer of ``rt/lowcmd``, merges its legs and waist (motors 0–14) with the kernel's
+    arms; no command goes out before the tracker's first message, and a tracker silent for
+    ``tracker_stale_s`` is a latched damping stop of all 29 motors. Damping stop gain:
+    ``safety.damping_kd_nms_rad``; lost-state time: ``safety.stale_state_s``.
     """
 
     domain_id: Annotated[int, msgspec.Meta(ge=0, le=232)] = 0
@@ -167,9 +171,11 @@ class G1Config(_Section):
     ramp_s: Annotated[float, msgspec.Meta(ge=0.1, le=10.0)] = 2.0
     hold_kp_nm_rad: Annotated[float, msgspec.Meta(ge=0, le=500.0)] = 60.0
     hold_kd_nms_rad: Annotated[float, msgspec.Meta(ge=0, le=20.0)] = 1.5
-    legs: Literal["none", "hold_measured"] = "none"
+    legs: Literal["none", "hold_measured", "tracker"] = "none"
     legs_kp_nm_rad: Annotated[float, msgspec.Meta(ge=0, le=500.0)] = 100.0
     legs_kd_nms_rad: Annotated[float, msgspec.Meta(ge=0, le=20.0)] = 2.0
+    tracker_topic: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_/]{1,128}$")] = "rt/kpid/tracker_lowcmd"
+    tracker_stale_s: Annotated[float, msgspec.Meta(ge=0.005, le=1.0)] = 0.1
 
 
 class Config(_Section):

@@ -463,6 +463,82 @@ def test_lowcmd_mode_is_refused_unless_legs_hold_measured():
         be.close()
 
 
+class FakeTracker:
+    """A whole-body tracker publishing its LowCmd_ (legs and waist) on the tracker topic."""
+
+    def __init__(self, domain: int, topic: str = "rt/kpid/tracker_lowcmd"):
+        self.w = RawWriter(participant(domain, "lo"), topic, LowCmd_)
+        self.codec = WireCodec(LOWCMD_DTYPE, self.w.header)
+        self.rec = self.codec.new_record()
+
+    def publish(self, q=0.5, kp=120.0, bad_crc=False):
+        c = LowCmd()
+        c.mode[:15] = 1
+        c.q[:15] = q
+        c.kp[:15] = kp
+        c.kd[:15] = 3.0
+        cv.cmd_to_record(c, self.rec, 5)
+        if bad_crc:
+            self.rec["crc"] ^= 1
+        self.w.write(self.codec.to_cdr(self.rec))
+
+
+def test_lowcmd_with_a_tracker_merges_its_legs_with_the_kernels_arms_and_damps_when_it_goes_quiet():
+    """legs = "tracker": nothing goes out before the tracker's first command; then every rt/lowcmd
+    carries the tracker's legs and waist (motors 0–14) and the kernel's arms (through the ramp-in);
+    a bad-CRC tracker message is dropped; a tracker silent for tracker_stale_s latches a damping
+    stop of all 29 motors, and reset is refused until it speaks again. arm_sdk with a tracker is
+    refused."""
+    d = _domain()
+    with pytest.raises(BackendError) as err:
+        G1Backend(_params(d, legs="tracker"), 0.05, 2.0)
+    assert err.value.value == "arm_sdk"
+    robot, tracker, clock = FakeRobot(d), FakeTracker(d), Clock()
+    be = G1Backend(_params(d, topic="lowcmd", legs="tracker", tracker_stale_s=1.0), 2.0, 2.0, clock)
+    try:
+        _connected(robot, be, clock, q=0.2)
+        be.write_command(_arm_cmd(q=0.3), clock.t)
+        assert be.n_cmd_no_tracker == 1 and robot.take("lowcmd", 0.2) is None
+        end = time.monotonic() + 3.0
+        while be.n_tracker == 0:
+            assert time.monotonic() < end, "the tracker's command never reached the backend"
+            tracker.publish(q=0.5)
+            time.sleep(0.01)
+            be.advance(clock.t)
+        for _ in range(int(2 * 0.2 / 0.002) + 5):  # through the ramp-in (ramp_s 0.2): kernel's arms
+            clock.t += 2_000_000
+            robot.publish(q=0.2)
+            tracker.publish(q=0.5)
+            be.advance(clock.t)
+            be.write_command(_arm_cmd(q=0.3), clock.t)
+        assert be.fault is None, be.fault
+        time.sleep(0.05)
+        rec = robot.take("lowcmd")
+        mc = rec["motor_cmd"]
+        assert np.allclose(mc["q"][:15], 0.5) and np.allclose(mc["kp"][:15], 120.0) and mc["mode"][:15].tolist() == [1] * 15
+        assert np.allclose(mc["q"][15:29], 0.3) and np.allclose(mc["kp"][15:29], 80.0)
+        n_bad = be.n_tracker_bad
+        tracker.publish(q=0.9, bad_crc=True)
+        time.sleep(0.05)
+        be.advance(clock.t)
+        assert be.n_tracker_bad == n_bad + 1
+        # the tracker goes quiet (the robot's state keeps coming)
+        time.sleep(0.05)
+        be.advance(clock.t)
+        clock.t = be._last_tracker_ns + 1_100_000_000
+        robot.publish(q=0.2)
+        time.sleep(0.02)
+        be.advance(clock.t)
+        assert be.fault is not None and be.fault.code == "tracker_lost", be.fault
+        assert _damping_ok(robot.take("lowcmd"), sel=slice(0, 29))
+        with pytest.raises(G1Fault) as info:
+            be.reset_fault(clock.t)
+        assert info.value.code == "tracker_lost"
+        assert be.stats()["tracker_cmds"] >= 1
+    finally:
+        be.close()
+
+
 def test_dds_config_restricts_to_the_interface():
     """'' leaves DDS defaults; 'lo' gets unicast discovery to 127.0.0.1; bad names are refused."""
     assert dds_config_xml("") is None

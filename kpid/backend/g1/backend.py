@@ -3,7 +3,9 @@
 Reads ``rt/lowstate``; writes ``rt/arm_sdk`` (default: the 14 arm motors, blended by the robot's own
 balance controller, which keeps the legs) or ``rt/lowcmd`` (all 29 motors; only with
 ``legs = "hold_measured"``, which holds legs and waist at their measured pose by PD: ON A GANTRY
-ONLY). Configuration: ``[g1]`` (:class:`kpid.config.G1Config`) and ``[safety]``.
+ONLY; or ``legs = "tracker"``: a whole-body tracker publishes its LowCmd_ on ``tracker_topic``
+and kpid merges its legs and waist, motors 0–14, with the kernel's arms, as the single writer of
+``rt/lowcmd``). Configuration: ``[g1]`` (:class:`kpid.config.G1Config`) and ``[safety]``.
 
 Safety behaviour:
 
@@ -20,8 +22,12 @@ Safety behaviour:
   hold to kpid's command over ``ramp_s`` (smoothstep), such that the driver torque is exactly
   ``(1−a) τ_hold + a τ_kpid`` (:mod:`kpid.backend.g1.blend`); after that kpid's command passes
   through unchanged.
+- Tracker (``legs = "tracker"``): nothing is written before the tracker's first command (the legs
+  would have no owner); its legs/waist pass through unchanged, every tick, from its newest valid
+  message (bad CRC or non-finite: dropped and counted).
 - Damping stop, latched until :meth:`G1Backend.reset_fault`: no fresh LowState for
-  ``safety.stale_state_s`` (``lowstate_lost``), a motor fault bit (``motorstate != 0``) on a motor
+  ``safety.stale_state_s`` (``lowstate_lost``), no tracker command for ``g1.tracker_stale_s``
+  (``tracker_lost``: all 29 motors damp, the robot cannot stand without its tracker), a motor fault bit (``motorstate != 0``) on a motor
   kpid commands (``motor_fault``), or a non-finite entry in kpid's command (``nonfinite_command``).
   The damping command (kp 0, dq* 0, tau 0, kd ``safety.damping_kd_nms_rad``) goes to the arm
   motors in arm_sdk mode (blend weight held where it was) and to all 29 motors in lowcmd mode, and
@@ -44,7 +50,14 @@ import numpy as np
 
 from kpid.backend.base import BackendError
 from kpid.backend.g1.blend import blend_into
-from kpid.backend.g1.convert import cmd_to_record, fill_cmd_crc, state_crc_ok, state_from_record
+from kpid.backend.g1.convert import (
+    cmd_crc_ok,
+    cmd_from_record,
+    cmd_to_record,
+    fill_cmd_crc,
+    state_crc_ok,
+    state_from_record,
+)
 from kpid.backend.g1.dds import RawReader, RawWriter, participant
 from kpid.backend.g1.idl import ARM_SDK_WEIGHT_SLOT, LowCmd_, LowState_
 from kpid.backend.g1.layout import LOWCMD_DTYPE, LOWSTATE_DTYPE, WireCodec
@@ -59,7 +72,7 @@ TAU_EMA_ALPHA = 0.04
 
 
 class G1Fault(BackendError):
-    """A latched G1 safety fault: ``code`` (lowstate_lost | motor_fault | nonfinite_command),
+    """A latched G1 safety fault: ``code`` (lowstate_lost | motor_fault | nonfinite_command | tracker_lost),
     ``reason`` (text), ``value`` (the offending value), ``t_ns`` (when)."""
 
     def __init__(self, code: str, reason: str, value: object, t_ns: int):
@@ -84,12 +97,15 @@ class G1Backend:
     def __init__(self, params, stale_state_s: float, damping_kd_nms_rad: float, clock: Callable[[], int] = time.monotonic_ns):
         if params.topic not in TOPICS:
             raise BackendError("g1.topic must be 'arm_sdk' or 'lowcmd'", params.topic)
-        if params.topic == "lowcmd" and params.legs != "hold_measured":
+        if params.topic == "lowcmd" and params.legs not in ("hold_measured", "tracker"):
             raise BackendError(
-                "g1.topic = 'lowcmd' writes all 29 motors and kpid does not merge a whole-body tracker yet: "
-                "refusing to start unless g1.legs = 'hold_measured' (legs and waist held at their measured pose, "
-                "ROBOT ON A GANTRY ONLY: it cannot balance); use g1.topic = 'arm_sdk' on a standing robot",
-                params.legs)
+                "g1.topic = 'lowcmd' writes all 29 motors: refusing to start unless g1.legs = 'tracker' (a whole-body "
+                "tracker's LowCmd_ on g1.tracker_topic supplies legs and waist) or 'hold_measured' (legs and waist "
+                "held at their measured pose, ROBOT ON A GANTRY ONLY: it cannot balance); use g1.topic = 'arm_sdk' "
+                "on a standing robot without a tracker", params.legs)
+        if params.legs == "tracker" and params.topic != "lowcmd":
+            raise BackendError("g1.legs = 'tracker' needs g1.topic = 'lowcmd' (with arm_sdk the robot's own "
+                               "controller owns the legs)", params.topic)
         if not stale_state_s > 0:
             raise BackendError("stale_state_s must be > 0", stale_state_s)
         self.params = params
@@ -108,6 +124,19 @@ class G1Backend:
         self._ccodec = WireCodec(LOWCMD_DTYPE, self._writer.header if self._writer else b"\x00\x01\x00\x00")
         self._srec = self._scodec.new_record()
         self._crec = self._ccodec.new_record()
+        # the whole-body tracker's stream (legs = "tracker"): legs and waist merged into rt/lowcmd
+        self._tracker = None
+        if params.legs == "tracker":
+            self._tracker = RawReader(self._dp, params.tracker_topic, LowCmd_)
+            self._tcodec = WireCodec(LOWCMD_DTYPE)
+            self._trec = self._tcodec.new_record()
+        self._tracker_cmd = LowCmd()
+        self._have_tracker = False
+        self._last_tracker_ns = 0
+        self._tracker_stale_ns = int(round(params.tracker_stale_s * 1e9))
+        self.n_tracker = 0
+        self.n_tracker_bad = 0
+        self.n_cmd_no_tracker = 0
 
         self._state = LowState()
         self._tau_ema = np.zeros(N_MOTORS)
@@ -148,6 +177,12 @@ class G1Backend:
         self._check_open()
         self._poll()
         t_ns = int(t_ns)
+        if self._tracker is not None:
+            self._poll_tracker()
+            if self.fault is None and self._have_tracker and t_ns - self._last_tracker_ns > self._tracker_stale_ns:
+                age = (t_ns - self._last_tracker_ns) * 1e-9
+                self._latch("tracker_lost", f"no whole-body tracker command on {self.params.tracker_topic} for "
+                            f"{age:.3f} s (g1.tracker_stale_s = {self.params.tracker_stale_s:g} s)", round(age, 4), t_ns)
         if self.fault is None and self._have_state and t_ns - self._last_rx_ns > self._stale_ns:
             age = (t_ns - self._last_rx_ns) * 1e-9
             self._latch("lowstate_lost", f"no LowState for {age:.3f} s (safety.stale_state_s = {self._stale_ns * 1e-9:g} s)", round(age, 4), t_ns)
@@ -171,6 +206,9 @@ class G1Backend:
             return
         if not self._have_state:
             self.n_cmd_before_state += 1
+            return
+        if self._tracker is not None and not self._have_tracker:
+            self.n_cmd_no_tracker += 1  # the legs would have no owner: nothing goes out yet
             return
         if self.fault is not None or self._phase in ("stopping", "stopped"):
             self.n_cmd_ignored += 1
@@ -205,6 +243,10 @@ class G1Backend:
             else:
                 for name in ("q", "dq", "tau", "kp", "kd"):
                     getattr(out, name)[ARMS] = getattr(cmd, name)[ARMS]
+        if self._tracker is not None:
+            tc = self._tracker_cmd
+            for name in ("mode", "q", "dq", "tau", "kp", "kd"):
+                getattr(out, name)[LEGS] = getattr(tc, name)[LEGS]
         self._publish(out)
 
     def close(self) -> None:
@@ -263,6 +305,11 @@ class G1Backend:
         bad = np.flatnonzero(self._state.motor_fault[self._commanded]) + self._commanded.start
         if bad.size:
             raise G1Fault("motor_fault", "cannot reset: motor fault bits still set", bad.tolist(), t_ns)
+        if self._tracker is not None:
+            self._poll_tracker()
+            if not self._have_tracker or int(t_ns) - self._last_tracker_ns > self._tracker_stale_ns:
+                raise G1Fault("tracker_lost", "cannot reset: the whole-body tracker's command is still missing",
+                              self.params.tracker_topic, t_ns)
         self.fault = None
         if self._phase not in ("stopping", "stopped"):
             self._phase = "idle"
@@ -274,6 +321,8 @@ class G1Backend:
             "states": self.n_states, "states_bad_crc": self.n_bad_crc, "states_undecodable": self.n_undecodable,
             "cmds_dry_run": self.n_cmd_dry_run, "cmds_before_state": self.n_cmd_before_state,
             "cmds_ignored": self.n_cmd_ignored, "published": self.n_published,
+            **({"tracker_cmds": self.n_tracker, "tracker_cmds_bad": self.n_tracker_bad,
+                "cmds_no_tracker": self.n_cmd_no_tracker} if self._tracker is not None else {}),
         }
 
     # -- internals ------------------------------------------------------------------------------------
@@ -308,6 +357,23 @@ class G1Backend:
             if mf.any():
                 bad = (np.flatnonzero(mf) + self._commanded.start).tolist()
                 self._latch("motor_fault", "motor fault bits (motorstate != 0) on motors kpid commands", bad, t)
+
+    def _poll_tracker(self) -> None:
+        data = self._tracker.take_newest()
+        if data is None:
+            return
+        rec = self._trec
+        if not self._tcodec.from_cdr(data, rec) or (self.params.check_state_crc and not cmd_crc_ok(rec)):
+            self.n_tracker_bad += 1
+            return
+        cmd_from_record(rec, self._tracker_cmd)
+        tc = self._tracker_cmd
+        if not all(np.isfinite(getattr(tc, n)[LEGS]).all() for n in ("q", "dq", "tau", "kp", "kd")):
+            self.n_tracker_bad += 1
+            return
+        self._have_tracker = True
+        self._last_tracker_ns = self._clock()
+        self.n_tracker += 1
 
     def _latch(self, code: str, reason: str, value, t_ns: int) -> None:
         self.fault = G1Fault(code, reason, value, t_ns)
