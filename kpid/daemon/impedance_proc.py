@@ -390,7 +390,7 @@ class ImpedanceChild(Child):
             return
         k, sf = self.k, self.cfg.safety
         cmds = k.last_commands
-        clamped = cmds is not None and any(bool(np.any(cmds[h].clamped)) for h in HANDS)
+        clamped = cmds is not None and bool(cmds["left"].clamped.any() or cmds["right"].clamped.any())
         if clamped:
             if self.clamp_since is None:
                 self.clamp_since = t
@@ -412,9 +412,10 @@ class ImpedanceChild(Child):
             names = ", ".join(f"{MOTOR_NAMES[i]} ({i})" for i in bad[:6]) + (" …" if bad.size > 6 else "")
             self._fault(now, "motor fault", f"the robot reports a motor fault: {names}")
             return
-        dq = np.abs(self.state.dq[self.arm_idx])
-        if float(dq.max()) > sf.max_joint_speed_rad_s:
-            self._fault(now, "joint speed limit", f"arm joint speed {float(dq.max()):.1f} rad/s > {sf.max_joint_speed_rad_s} rad/s")
+        dq = self.state.dq[self.arm_idx]
+        dq_max = max(float(dq.max()), -float(dq.min()))
+        if dq_max > sf.max_joint_speed_rad_s:
+            self._fault(now, "joint speed limit", f"arm joint speed {dq_max:.1f} rad/s > {sf.max_joint_speed_rad_s} rad/s")
             return
         for h in HANDS:
             f = k.wrench[h][:3]
