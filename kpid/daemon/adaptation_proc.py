@@ -11,17 +11,15 @@ been attainable in between).
 
 from __future__ import annotations
 
-import time
 
 import msgspec
 import numpy as np
 
 from kpid.daemon import layout as L
 from kpid.daemon.events import EventSink
-from kpid.daemon.logrec import BIN, TOPIC_ID, push_json, push_miss
+from kpid.daemon.logrec import BIN, TOPIC_ID, push_json
 from kpid.daemon.proc import Child
 from kpid.daemon.snapshot import unpack
-from kpid.daemon.timing import LoopTimer
 from kpid.kernel.types import HANDS
 
 UNATTAINABLE_S = 0.5
@@ -73,14 +71,7 @@ class AdaptationChild(Child):
         unatt_since: dict[int, float] = {}
         reported: set[int] = set()
         wrench = {h: np.zeros(6) for h in HANDS}
-        self.ready()
-        timer = LoopTimer(sh.timing["adaptation"], period, t0_ns=self.first_release(period))
-        while True:
-            timer.wait()
-            now = time.monotonic_ns()
-            self.refresh_ctl()
-            if self.should_stop(now):
-                break
+        for now in self.loop(period):
             if sh.snapshot.read_new():
                 snap_rec = sh.snapshot.local
                 seq = snap_rec.get_int("applied_seq")
@@ -111,10 +102,6 @@ class AdaptationChild(Child):
                         log.push(TOPIC_ID["/theta"], now, out_rec.raw, BIN)
                         push_json(log, "/adaptation", now, enc.encode(adaptation_record(out, now)))
                         self._unattainable(out, t_k, now, contract_id, events, unatt_since, reported)
-            _, _, missed = timer.done()
-            if missed:
-                push_miss(log, "adaptation", timer)
-            self.heartbeat(now)
         return 0
 
     def _publish(self, out, rec, now: int, seq: int, dirs) -> None:

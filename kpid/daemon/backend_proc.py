@@ -23,10 +23,9 @@ from kpid.backend.lowlevel import LowCmd
 from kpid.daemon import layout as L
 from kpid.daemon.convert import damping_arms, rec_to_cmd, state_to_rec
 from kpid.daemon.events import EventSink
-from kpid.daemon.logrec import BIN, TOPIC_ID, WRENCH_GT, push_miss
+from kpid.daemon.logrec import BIN, TOPIC_ID, WRENCH_GT
 from kpid.daemon.proc import Child
 from kpid.daemon.seqlock import Record
-from kpid.daemon.timing import LoopTimer
 
 ARMS = np.arange(15, 29)
 DEMO_SETTLE_S = 1.0
@@ -103,15 +102,7 @@ class BackendChild(Child):
         next_view = 0
         events = EventSink(sh.events["backend"], log)
         be.advance(time.monotonic_ns())  # simulate the set-up time: start the loop in step with the clock
-        self.ready()
-        be.advance(time.monotonic_ns())
-        timer = LoopTimer(sh.timing["backend"], period, t0_ns=self.first_release(period))
-        while True:
-            timer.wait()
-            now = time.monotonic_ns()
-            self.refresh_ctl()
-            if self.should_stop(now):
-                break
+        for now in self.loop(period, on_ready=lambda: be.advance(time.monotonic_ns())):
             # real time, but a tick never simulates more than MAX_CATCHUP periods: when physics
             # is slower than real time (contact-heavy moments) the simulation lags the clock and
             # its LowState ages (the impedance process sees stale state) instead of the backend
@@ -174,10 +165,6 @@ class BackendChild(Child):
                     viewer.sync()
                 next_view = now + 33_000_000
             k += 1
-            _, slack, missed = timer.done()
-            if missed:
-                push_miss(log, "backend", timer)
-            self.heartbeat(now)
         if viewer is not None:
             viewer.close()
         be.close()

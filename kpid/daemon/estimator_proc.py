@@ -7,13 +7,11 @@ previous one published, so a reset does not need the arms in free space.
 
 from __future__ import annotations
 
-import time
 
 from kpid.backend.lowlevel import LowState
 from kpid.daemon.convert import rec_to_state
-from kpid.daemon.logrec import BIN, TOPIC_ID, push_miss
+from kpid.daemon.logrec import BIN, TOPIC_ID
 from kpid.daemon.proc import Child
-from kpid.daemon.timing import LoopTimer
 from kpid.kernel.types import HANDS
 
 
@@ -38,14 +36,7 @@ class EstimatorChild(Child):
         calib_seen = -1
         out = sh.wrench.layout.record()
         log = sh.log["estimator"]
-        self.ready()
-        timer = LoopTimer(sh.timing["estimator"], period, t0_ns=self.first_release(period))
-        while True:
-            timer.wait()
-            now = time.monotonic_ns()
-            self.refresh_ctl()
-            if self.should_stop(now):
-                break
+        for now in self.loop(period):
             if sh.lowstate.read_new():
                 rec_to_state(sh.lowstate.local, state)
                 have = True
@@ -68,8 +59,4 @@ class EstimatorChild(Child):
                 out["bias_right"][:] = k.estimator.bias("right")
                 sh.wrench.write(out)
                 log.push(TOPIC_ID["/wrench_estimate"], now, out.raw, BIN)
-            _, _, missed = timer.done()
-            if missed:
-                push_miss(log, "estimator", timer)
-            self.heartbeat(now)
         return 0

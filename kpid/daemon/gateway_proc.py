@@ -26,9 +26,8 @@ import numpy as np
 
 from kpid.daemon import layout as L
 from kpid.daemon.events import event_bytes
-from kpid.daemon.logrec import push_json, push_miss
+from kpid.daemon.logrec import push_json
 from kpid.daemon.proc import Child
-from kpid.daemon.timing import LoopTimer
 from kpid.daemon.views import RateMeter, interaction_state, status, versions
 
 MODE_REPLY_TIMEOUT_S = 60.0
@@ -104,15 +103,8 @@ class GatewayChild(Child):
         demo_seen = sh.demo.seq
         kst, th, wr = sh.kstate.local, sh.theta.local, sh.wrench.local
         ev_rings = [sh.events[p] for p in L.EVENT_PRODUCERS]
-        self.ready()
-        timer = LoopTimer(sh.timing["gateway"], 10_000_000, t0_ns=self.first_release(10_000_000))
         try:
-            while True:
-                timer.wait()
-                now = time.monotonic_ns()
-                self.refresh_ctl()
-                if self.should_stop(now):
-                    break
+            for now in self.loop(10_000_000, miss_lock=self.lock):
                 if token is None and self.ctl.get_int("ready"):
                     token = session.liveliness().declare_token(keys.alive)
                 for ring in ev_rings:
@@ -140,11 +132,6 @@ class GatewayChild(Child):
                         push_json(self.log, "/interaction_state", now, data)
                 for n in L.TIMED:
                     self.rates.sample(n, int(sh.timing[n][0]), now)
-                _, _, missed = timer.done()
-                if missed:
-                    with self.lock:
-                        push_miss(self.log, "gateway", timer)
-                self.heartbeat(now)
         finally:
             for obj in [token, *subs]:
                 try:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import numpy as np
 
@@ -35,11 +34,10 @@ from kpid.daemon import layout as L
 from kpid.daemon.adaptation_proc import read_contract
 from kpid.daemon.convert import cmd_to_rec, damping_arms, rec_to_state
 from kpid.daemon.events import EventSink
-from kpid.daemon.logrec import BIN, LOWCMD_LOG, MOTION_CODE, REF_LOG, TOPIC_ID, push_miss
+from kpid.daemon.logrec import BIN, LOWCMD_LOG, MOTION_CODE, REF_LOG, TOPIC_ID
 from kpid.daemon.proc import Child
 from kpid.daemon.seqlock import Record
 from kpid.daemon.snapshot import pack
-from kpid.daemon.timing import LoopTimer
 from kpid.kernel.so3 import matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from kpid.errors import KpidError
 from kpid.kernel.types import HANDS, Theta
@@ -121,21 +119,13 @@ class ImpedanceChild(Child):
         self.setup()
         self.realtime()
         period = int(round(1e9 / self.cfg.rates.impedance_hz))
-        sh = self.sh
-        self.ready()
-        timer = LoopTimer(sh.timing["impedance"], period, t0_ns=self.first_release(period))
-        while True:
-            timer.wait()
-            now = time.monotonic_ns()
-            if self.refresh_ctl() or self.tick == 0:
+
+        def on_ctl(now: int, changed: bool) -> None:
+            if changed or self.tick == 0:
                 self._on_ctl(now)
-            if self.should_stop(now):
-                break
+
+        for now in self.loop(period, on_ctl=on_ctl):
             self.step(now)
-            _, _, missed = timer.done()
-            if missed:
-                push_miss(self.log, "impedance", timer)
-            self.heartbeat(now)
         return 0
 
     # -- one tick ----------------------------------------------------------------------------

@@ -22,7 +22,6 @@ from kpid.daemon import layout as L
 from kpid.daemon import logrec
 from kpid.daemon import timing as T
 from kpid.daemon.proc import Child
-from kpid.daemon.timing import LoopTimer
 
 FLUSH_S = 0.5
 LOG_STATS = "/log_stats"
@@ -72,14 +71,7 @@ class LoggerChild(Child):
         next_flush = next_sec = 0
         prev = {n: None for n in L.TIMED}
         self._info(w, rings)
-        self.ready()
-        timer = LoopTimer(sh.timing["logger"], DRAIN_PERIOD_NS, t0_ns=self.first_release(DRAIN_PERIOD_NS))
-        while True:
-            timer.wait()
-            now = time.monotonic_ns()
-            self.refresh_ctl()
-            if self.should_stop(now, L.FINAL):
-                break
+        for now in self.loop(DRAIN_PERIOD_NS, stop_phase=L.FINAL):
             self._drain(rings)
             if now >= next_sec:
                 if next_sec:
@@ -90,8 +82,6 @@ class LoggerChild(Child):
             if now >= next_flush:
                 w.flush()
                 next_flush = now + int(FLUSH_S * 1e9)
-            timer.done()
-            self.heartbeat(now)
         # the supervisor has joined the producers before FINAL: take what is left
         self._drain(rings)
         self._timing(time.monotonic_ns(), prev)

@@ -112,6 +112,41 @@ class Child:
         k = (now - self.epoch_ns) // period_ns + 2
         return self.epoch_ns + k * period_ns + PHASE_NS.get(self.name, 0) % period_ns
 
+    def loop(self, period_ns: int, *, stop_phase: int = L.STOP, on_ready=None, on_ctl=None, miss_lock=None):
+        """The timed loop of a loop process, as an iterator of release times.
+
+        Marks the process ready (then calls ``on_ready()``), and per release on the daemon's grid
+        (:meth:`first_release`) waits, reads the control slot (``on_ctl(now_ns, changed)`` if given),
+        and yields ``now_ns`` until :meth:`should_stop` (``stop_phase``). When the caller comes back
+        for the next release, the tick just run is timed (``sh.timing[name]``), a missed deadline
+        is logged to the process's log ring (under ``miss_lock`` if given), and the heartbeat beats.
+        """
+        from kpid.daemon.logrec import push_miss
+        from kpid.daemon.timing import LoopTimer
+
+        self.ready()
+        if on_ready is not None:
+            on_ready()
+        timer = LoopTimer(self.sh.timing[self.name], period_ns, t0_ns=self.first_release(period_ns))
+        log = self.sh.log.get(self.name)
+        while True:
+            timer.wait()
+            now = time.monotonic_ns()
+            changed = self.refresh_ctl()
+            if on_ctl is not None:
+                on_ctl(now, changed)
+            if self.should_stop(now, stop_phase):
+                return
+            yield now
+            _, _, missed = timer.done()
+            if missed and log is not None:
+                if miss_lock is None:
+                    push_miss(log, self.name, timer)
+                else:
+                    with miss_lock:
+                        push_miss(log, self.name, timer)
+            self.heartbeat(now)
+
     def t_kernel(self, now_ns: int) -> float:
         """Kernel time [s]: monotonic time since the daemon's epoch (the same in every process)."""
         return (now_ns - self.epoch_ns) * 1e-9
