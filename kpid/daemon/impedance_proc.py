@@ -41,6 +41,7 @@ from kpid.daemon.snapshot import pack
 from kpid.kernel.so3 import matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from kpid.errors import KpidError
 from kpid.kernel.types import HANDS, Theta
+from kpid.motor_order import MOTOR_ACTUATOR_NAMES
 
 STALL_S = 2.0
 GATE_CLOSED = 0.05
@@ -395,11 +396,9 @@ class ImpedanceChild(Child):
             if sp > sf.max_palm_speed_m_s:
                 self._fault(now, "palm speed limit", f"{h} palm speed {sp:.2f} m/s > {sf.max_palm_speed_m_s} m/s")
                 return
-        bad = np.flatnonzero(self.state.motor_fault)
-        if bad.size:  # any motor: an arm one stops the arms, a leg one means the robot is not safe to drive
-            from kpid.motor_order import MOTOR_ACTUATOR_NAMES as MOTOR_NAMES
-
-            names = ", ".join(f"{MOTOR_NAMES[i]} ({i})" for i in bad[:6]) + (" …" if bad.size > 6 else "")
+        if self.state.motor_fault.any():  # any motor: an arm one stops the arms, a leg one means the robot is not safe to drive
+            bad = np.flatnonzero(self.state.motor_fault)
+            names = ", ".join(f"{MOTOR_ACTUATOR_NAMES[i]} ({i})" for i in bad[:6]) + (" …" if bad.size > 6 else "")
             self._fault(now, "motor fault", f"the robot reports a motor fault: {names}")
             return
         dq = self.state.dq[self.arm_idx]
