@@ -23,13 +23,14 @@ from kpid.backend.lowlevel import LowCmd
 from kpid.daemon import layout as L
 from kpid.daemon.convert import damping_arms, rec_to_cmd, state_to_rec
 from kpid.daemon.events import EventSink
+from kpid.sim.tasks.base import REVISE_AFTER_S
 from kpid.daemon.logrec import BIN, TOPIC_ID, WRENCH_GT
 from kpid.daemon.proc import Child
 from kpid.daemon.seqlock import Record
 
 ARMS = np.arange(15, 29)
 DEMO_SETTLE_S = 1.0
-DEMO_REVISE_AFTER_S = 0.5  # after a stage ends, before its revision (the lockstep's revise_after_s)
+DEMO_REVISE_AFTER_S = REVISE_AFTER_S  # after a stage ends, before its revision (as in the lockstep)
 
 
 class _DemoStages:

@@ -27,6 +27,7 @@ from kpid.config import Config
 from kpid.kernel.types import HANDS
 from kpid.robot_model import RobotModel
 from kpid.runtime.kernel import ArmKernel
+from kpid.sim.tasks.base import REVISE_AFTER_S
 from kpid.runtime.records import log_control_tick
 
 NS = 1_000_000_000
@@ -150,7 +151,7 @@ class Lockstep:
 
     #: After a stage's motion ends, the time [s] the hand gets to settle before the task is asked
     #: for a revised stage (``task.revise(backend, t_s)``, when the task has one).
-    revise_after_s: float = 0.5
+    revise_after_s: float = REVISE_AFTER_S
 
     def _submit(self, contract) -> None:
         self.kernel.submit(contract)

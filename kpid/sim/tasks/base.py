@@ -29,6 +29,11 @@ import numpy as np
 from kpid.errors import KpidError
 
 
+#: After a stage's motion has ended short of the goal, how long [s] the hand settles before the
+#: task is asked for the next stage (``revise``), in the lockstep and in the daemon's demo alike.
+REVISE_AFTER_S = 0.5
+
+
 class TaskError(KpidError):
     """A task cannot run as asked (bad parameters, wrong call order, a robot state it cannot use)."""
 
