@@ -136,14 +136,20 @@ def endpoints_from_config(zenoh_config_file: str | Path) -> list[str]:
 def client_config(endpoints: Sequence[str], mode: str = "client") -> Any:
     """A ``zenoh.Config`` in ``mode`` ("client" or "peer") connecting to ``endpoints`` only:
     no listening, multicast and gossip scouting off."""
-    import zenoh
-
     if mode not in SESSION_MODES:
         raise KpidError(f"session mode must be one of {', '.join(SESSION_MODES)}, got {mode!r}")
+    return session_config(mode, connect=endpoints)
+
+
+def session_config(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = ()) -> Any:
+    """A ``zenoh.Config`` in ``mode`` that connects to ``connect`` and listens on ``listen`` only,
+    with multicast and gossip scouting off."""
+    import zenoh
+
     zc = zenoh.Config()
     zc.insert_json5("mode", json.dumps(mode))
-    zc.insert_json5("connect/endpoints", json.dumps(list(endpoints)))
-    zc.insert_json5("listen/endpoints", "[]")
+    zc.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    zc.insert_json5("listen/endpoints", json.dumps(list(listen)))
     zc.insert_json5("scouting/multicast/enabled", "false")
     zc.insert_json5("scouting/gossip/enabled", "false")
     return zc

@@ -10,7 +10,6 @@ fast, 0 = as fast as possible), ``--loop`` starts again at the end until Ctrl-C.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -30,14 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def router_config(listen: list[str]):
     """A router listening on ``listen`` only, scouting off."""
-    import zenoh
+    from kpid.zenoh_session import session_config
 
-    zc = zenoh.Config()
-    zc.insert_json5("mode", json.dumps("router"))
-    zc.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    zc.insert_json5("scouting/multicast/enabled", "false")
-    zc.insert_json5("scouting/gossip/enabled", "false")
-    return zc
+    return session_config("router", listen=listen)
 
 
 def run(args: argparse.Namespace) -> int:
