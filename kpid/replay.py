@@ -47,7 +47,6 @@ class Replayer:
         self.clock, self.sleep = clock, sleep
         self.pubs = {topic: session.declare_publisher(getattr(keys, attr)) for topic, attr in TOPIC_KEYS.items()}
         self.last_state: dict | None = None
-        self.t_log_ns: int | None = None
         self._stop = threading.Event()
         self._status_q = session.declare_queryable(keys.status, self._on_status)
 
@@ -68,7 +67,6 @@ class Replayer:
                 if wait > 0.0:
                     self.sleep(wait)
             self.pubs[topic].put(_encode(msg))
-            self.t_log_ns = t_ns
             if topic == "/interaction_state":
                 self.last_state = msg
             counts[topic] += 1
