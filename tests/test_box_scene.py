@@ -334,3 +334,28 @@ def test_transport_counts_a_carton_held_off_the_tables_whatever_its_height():
     assert inst._held_clear(be)
     inst.on["b"] = True
     assert not inst._held_clear(be)
+
+
+def test_the_release_targets_a_point_outside_the_detected_face_wherever_the_reference_is():
+    """The release's palm targets (pelvis frame) are 8 cm outside each detected face along its
+    outward normal and 3 cm above the palm's observed position, not 8 cm from the hand's reference
+    (which the press leaves 10 cm inside the face); without specs."""
+    from kpid.sim.tasks import box_transport as BT
+
+    inst = get_task("box_transport").instance(5)
+    be = _backend(inst)
+    inst.contract(be)
+    c = inst.cmd.release(be, "release", BT.RELEASE_OUT_M, BT.RELEASE_UP_M, BT.RELEASE_S)
+    assert c.specs == []
+    f = inst.cmd.faces
+    R, p_pel = inst.pelvis_frame(be)
+    for h in ("left", "right"):
+        m = getattr(c.motions, h)
+        assert m.frame == "pelvis" and m.target_pos_m is not None and m.offset_m is None
+        target = np.asarray(m.target_pos_m)
+        n = f.normal[h]
+        # 8 cm outside the face, plus what the 3 cm up adds along a tilted normal
+        assert float((target - f.centre[h]) @ n) == pytest.approx(-BT.RELEASE_OUT_M + BT.RELEASE_UP_M * n[2], abs=1e-9)
+        palm = R.T @ (inst.palm_pos(be, h) - p_pel)
+        lateral = (target - palm) - float((target - palm) @ n) * n  # the move off the normal: the lift only
+        assert lateral == pytest.approx(BT.RELEASE_UP_M * (np.array([0.0, 0.0, 1.0]) - n[2] * n), abs=1e-9)

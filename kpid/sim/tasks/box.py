@@ -637,16 +637,27 @@ class BoxCommander:
         motions = {h: HoldMotion(frame="pelvis") for h in ("left", "right")}
         return self._contract(stage, motions, self.squeeze_specs(), contract_s, self._desc(desc))
 
-    def release(self, stage: str, out_m: float, up_m: float, duration_s: float):
-        """Both palms move off the faces (along the detected outward normals) and up; no specs."""
+    def release(self, backend, stage: str, out_m: float, up_m: float, duration_s: float):
+        """Both palms to ``out_m`` outside the detected faces (along their outward normals, from
+        where a fresh observation puts each palm) and ``up_m`` up; no specs.
+
+        The target is outside the *face*, not ``out_m`` from the hand's reference: the press put the
+        reference 10 cm inside the detected face (more inside the true one, by the detector's
+        error), so a relative move of 8 cm left some controllers' references still inside the
+        carton and the palms pressing it (found in box_transport, seed 0, KPI-fixed: 18 N per palm
+        after the release, the carton held 1 cm above table B)."""
         from kpid.wire import LineMotion
 
         f = self.faces
+        R, p_pel = self.scene.pelvis_frame(backend)
         motions = {}
         for h in ("left", "right"):
-            off = -out_m * f.normal[h] + np.array([0.0, 0.0, up_m])
-            motions[h] = LineMotion(frame="pelvis", offset_m=tuple(float(v) for v in off), duration_s=duration_s)
-        return self._contract(stage, motions, [], duration_s + 0.5, "Let go of the carton: palms out and up.")
+            n = f.normal[h]
+            p = R.T @ (self.scene.palm_pos(backend, h) - p_pel)  # the palm, pelvis frame
+            target = p + (float((f.centre[h] - p) @ n) - out_m) * n + np.array([0.0, 0.0, up_m])
+            motions[h] = LineMotion(frame="pelvis", target_pos_m=tuple(float(v) for v in target), duration_s=duration_s)
+        return self._contract(stage, motions, [], duration_s + 0.5,
+                              f"Let go of the carton: palms {100 * out_m:g} cm outside its side faces and {100 * up_m:g} cm up.")
 
     def _desc(self, what: str) -> str:
         p = self.p

@@ -14,8 +14,12 @@ Stages, each a contract sent by :class:`kpid.sim.stages.StageLoop` when the prev
    tracker turns the body 180° in place over 6 s (its feet step; starting 0.3 s into the stage);
 4. **squat**: both hands hold for 3 s while the tracker lowers the pelvis 10 cm over 2 s;
 5. **place**: both hands down until the carton, by a fresh observation of its lowest corner, sits
-   2 cm into table B's top (2 s; contract 2.5 s), then **release**: palms 8 cm out along the
-   detected face normals and 3 cm up (1.5 s; no specs).
+   2 cm into table B's top (2 s; contract 2.5 s), then **release**: palms to 8 cm outside the
+   detected faces (along their normals, from the palms' observed positions) and 3 cm up (1.5 s;
+   no specs). The release was first a move of 8 cm from each hand's reference; box_transport's
+   first evaluation (seeds 0–19) showed that this left KPI-fixed's references inside the carton
+   (the press puts them 10 cm inside the detected face) and its palms holding the carton above
+   table B, so it was changed, for every controller, and the task re-run (README).
 
 The body's motions are the tracker's (``backend.set_base_path``, as a whole-body tracker would
 take a base command); the hands' references are in the pelvis frame, so they follow the body.
@@ -158,7 +162,7 @@ class BoxTransportInstance(BoxScene):
             self.stage = 7
             self.carrying = False
             self.t_release = float(t_s)
-            return c.release("release", RELEASE_OUT_M, RELEASE_UP_M, RELEASE_S)
+            return c.release(backend, "release", RELEASE_OUT_M, RELEASE_UP_M, RELEASE_S)
         return None
 
     def _held_clear(self, backend) -> bool:  # noqa: ARG002
