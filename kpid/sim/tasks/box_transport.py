@@ -91,6 +91,7 @@ class BoxTransportInstance(BoxScene):
     def _init_stages(self) -> None:
         self.stage = 0
         self.grasped = self.lifted = self.turned = self.squatted = self.placed = False
+        self.t_placed: float | None = None  # when the carton was first seen resting on table B
         self.t_release: float | None = None
         self.carrying = False
         self.lost = ""
@@ -193,6 +194,7 @@ class BoxTransportInstance(BoxScene):
         if (self.t_release is not None and not self.placed and t_s - self.t_release >= RELEASE_S + SETTLED_S
                 and self._resting_on_b(backend)):
             self.placed = True
+            self.t_placed = float(t_s)
 
     def _resting_on_b(self, backend) -> bool:
         ids = self._need()
@@ -209,7 +211,7 @@ class BoxTransportInstance(BoxScene):
         success = self.placed and not self.crushed
         reason, failed = "", False
         if success:
-            reason = f"the carton rests on the destination table (t={t_s:.3f} s)"
+            reason = f"the carton rests on the destination table (t={self.t_placed:.3f} s)"
         elif self.diverged(backend):
             failed, reason = True, "the simulation diverged"
         elif self.crushed:
