@@ -272,9 +272,27 @@ SWING_BODY_CLEAR_M = 0.30  # the pelvis this much farther from the estimated hin
 SWING_BODY_LEFT_M = 0.05  # ... and this far left of the estimated doorway's centre line
 BACK_OFF_M = (-0.08, 0.0, 0.03)  # the left hand off the lever: up off the bar and back toward the body (door frame)
 BACK_OFF_S = 0.6
-TUCK = {"left": (0.20, 0.12, 0.0), "right": (0.20, -0.12, 0.0)}  # the hands in front of the hips, fingers forward
+TUCK = {"left": (0.15, 0.05, 0.05), "right": (0.20, -0.12, 0.0)}  # the hands in front of the hips, fingers forward
 TUCK_S = 0.8
-WALK_SPEED_M_S = 0.4
+HAND_BACK_M = 0.022  # the back of kpid's hand block from its palm point (6.7 cm thick, the palm surface 4.5 cm)
+HOLD_RAD = 90.0 * _DEG  # the hold stage opens the door this far
+HOLD_S = 4.0  # (the body's sideways speed stays under about 0.1 m/s, as in the pull: the stand-in's stepping keeps up)
+HOLD_STAGE_S = HOLD_S + 0.3
+HOLD_RIGHT_PELVIS = (0.27, 0.15, 0.30)  # the right palm point in the pelvis frame at the hold's end (on the far face)
+HOLD_LEFT_PELVIS_XZ = (0.30, 0.10)  # the left hand's point (x, z) in the pelvis frame at the hold's end (its back on the face)
+HOLD_LEFT_AT = 0.5  # the left hand 4 cm off the face at this fraction of the hold, pressed in at its end
+WALK_IN_RAD = 95.0 * _DEG  # the walk-in pushes the door open this far (or to its stop)
+WALK_IN_SIDESTEP_S = 2.0  # the walk-in: first the body steps right (the left hand's y offset reached) ...
+WALK_IN_SPEED_M_S = 0.10  # ... then forward at this cruise speed, the hand sliding toward the hinge (the stand-in's
+#   feet step one at a time, 0.6 s a step: much faster and a trailing leg goes straight, from where its next step can fail)
+WALK_IN_FORWARD_MIN_S = 2.5
+RAMP = 0.2  # body moves speed up and slow down over this fraction of their time (:func:`_ramp`)
+WALK_IN_END_S = 0.3  # the contract's duration beyond its motion
+WALK_IN_LEFT_PELVIS = (0.05, 0.30)  # the left hand's point (x, y) in the pelvis frame at the walk-in's end
+HOLD_LET_GO_M = 0.40  # the left hand's contact this far from the estimated hinge at the walk-in's end (where it lets go)
+LET_GO_OFF_M = 0.06  # a hand backs this far off the door's face when it lets go ...
+LET_GO_S = 0.4  # ... in this time
+WALK_SPEED_M_S = 0.3
 WALK_START_S = 0.2
 WALK_RIGHT_M = 0.05
 WALK_PAST_M = 0.45  # the pelvis this far past the wall's far face at the walk's end
@@ -295,6 +313,19 @@ def _smooth(u: float) -> float:
     """Smoothstep 3u^2 - 2u^3 on [0, 1] (starts and ends at rest)."""
     u = min(max(u, 0.0), 1.0)
     return u * u * (3.0 - 2.0 * u)
+
+
+def _ramp(u: float, r: float = 0.2) -> float:
+    """The distance fraction at time fraction u of a move at constant speed with linear speed-up
+    and slow-down ramps over the first and last fractions ``r`` (0 < r <= 0.5): a trapezoidal speed,
+    its cruise 1 / (1 - r) times the mean (a smoothstep's peak is 1.5 times its mean)."""
+    u = min(max(u, 0.0), 1.0)
+    v = 1.0 / (1.0 - r)
+    if u < r:
+        return 0.5 * v * u * u / r
+    if u > 1.0 - r:
+        return 1.0 - 0.5 * v * (1.0 - u) ** 2 / r
+    return 0.5 * v * r + v * (u - r)
 
 
 def _rot_about(axis, angle: float) -> np.ndarray:
@@ -923,6 +954,16 @@ class DoorInstance:
         if s == 5:
             self.swung_open = self.theta >= self.half_open_rad
             self.stage = 6
+            c, plan = self.cmd.hold(backend)
+            self._set_base(backend, t_s, plan)
+            return c
+        if s == 6:
+            self.stage = 7
+            c, plan = self.cmd.walk_in(backend)
+            self._set_base(backend, t_s, plan)
+            return c
+        if s == 7:
+            self.stage = 8
             c, plan = self.cmd.walk(backend)
             self._set_base(backend, t_s, plan)
             self.t_walk_end = float(t_s + plan[-1][0])
@@ -1153,10 +1194,11 @@ class DoorCommander:
         return c, plan
 
     # -- stage 4 ---------------------------------------------------------------------------------------
-    def _push_point(self, theta: float, off: float, z: float) -> np.ndarray:
+    def _push_point(self, theta: float, off: float, z: float, s: float | None = None) -> np.ndarray:
         """The right palm point with its palm ``off`` off the far face (negative: the reference
-        pressed into it), :data:`PUSH_IN_FROM_EDGE_M` in from the estimated free edge."""
-        s = self.est.width_m - PUSH_IN_FROM_EDGE_M
+        pressed into it), ``s`` from the estimated hinge along the leaf (default
+        :data:`PUSH_IN_FROM_EDGE_M` in from the estimated free edge)."""
+        s = self.est.width_m - PUSH_IN_FROM_EDGE_M if s is None else s
         return self.est.leaf_point(theta, DOOR_THICKNESS_M + PALM_SURFACE_M + off, s, z)
 
     def reach_around(self, backend):
@@ -1220,28 +1262,159 @@ class DoorCommander:
                            f"stepping back into the doorway's line, out of the door's swing.")
         return c, plan
 
-    # -- stage 5 ---------------------------------------------------------------------------------------
+    # -- stages 6 and 7: walking through ----------------------------------------------------------------
     @staticmethod
     def _tuck_quat(hand: str) -> tuple[float, ...]:
         """The palm in front of the hip, fingers forward, palm facing in: the pelvis frame's axes."""
         return (1.0, 0.0, 0.0, 0.0)
 
+    def _face_point(self, hand: str, theta: float, off: float, s: float, z: float) -> np.ndarray:
+        """A hand's point with its pushing side (the right palm, the back of the left hand) ``off`` off
+        the estimated far face (negative: pressed into it), ``s`` from the estimated hinge, at height z."""
+        side = PALM_SURFACE_M if hand == PUSH_HAND else HAND_BACK_M
+        return self.est.leaf_point(theta, DOOR_THICKNESS_M + side + off, s, z)
+
+    def _push_specs(self, hand: str) -> list:
+        """A push on the door's far face: *constrained* to :data:`PUSH_FORCE_RANGE_N` along the hand
+        frame's y (into the face), compliant in the face's plane and about every axis of the hand."""
+        from kpid.wire import AxisDirection, PlaneTangentDirection
+
+        return self._specs(hand, [(f"push_{hand}", AxisDirection(axis=(0.0, 1.0, 0.0), frame=f"{hand}_palm"), "constrained",
+                                   PUSH_FORCE_RANGE_N),
+                                  (f"slide_{hand}", PlaneTangentDirection(normal=(0.0, 1.0, 0.0), frame=f"{hand}_palm"),
+                                   "compliant")],
+                           [(f"wrist_x_{hand}", (1.0, 0.0, 0.0), "compliant"), (f"wrist_y_{hand}", (0.0, 1.0, 0.0), "compliant"),
+                            (f"wrist_z_{hand}", (0.0, 0.0, 1.0), "compliant")])
+
+    def hold_plan(self, p_pd: np.ndarray, R_pd: np.ndarray) -> list[dict]:
+        """The hold stage from the pelvis at ``p_pd`` (door frame, rotation ``R_pd``): at each waypoint
+        {"t", "theta" (the door), "shift" (the pelvis, door x, y), "right": (s, z), "left": (s, z, off)}
+        (a hand's point ``s`` from the estimated hinge along the far face, at height z, its pushing
+        side ``off`` off it). The right palm stays 3 cm in from the estimated free edge and opens the
+        door from the swing's angle to :data:`HOLD_RAD`, its offset from the pelvis going to
+        :data:`HOLD_RIGHT_PELVIS`: the body path is what keeps it there (the body steps left, behind
+        the leaf's free edge). The left hand comes to the
+        face 3 cm nearer the hinge and below the right palm (:data:`HOLD_LEFT_PELVIS_XZ`): 4 cm off it
+        at :data:`HOLD_LEFT_AT` of the stage, pressed :data:`PUSH_DEPTH_M` into it at the end."""
+        s_r = self.est.width_m - PUSH_IN_FROM_EDGE_M
+        z0 = float(p_pd[2])
+        o0 = self._face_point(PUSH_HAND, SWING_RAD, 0.0, s_r, z0 + PUSH_HEIGHT_ABOVE_PELVIS_M) - p_pd
+        o1 = R_pd @ np.asarray(HOLD_RIGHT_PELVIS)
+        s_l = s_r - (HOLD_LEFT_PELVIS_XZ[0] - HOLD_RIGHT_PELVIS[0])
+        out = []
+        for k in range(1, N_PATH + 1):
+            u = k / N_PATH
+            th = SWING_RAD + (HOLD_RAD - SWING_RAD) * _smooth(u)
+            o = o0 + _smooth(u) * (o1 - o0)
+            z_r = z0 + float(o[2])
+            shift = (self._face_point(PUSH_HAND, th, 0.0, s_r, z_r) - o - p_pd)[:2]
+            left = None
+            if u >= HOLD_LEFT_AT - 1e-9:
+                off = 0.04 + (-PUSH_DEPTH_M - 0.04) * _smooth((u - HOLD_LEFT_AT) / (1.0 - HOLD_LEFT_AT))
+                left = (s_l, z0 + HOLD_LEFT_PELVIS_XZ[1], off)
+            out.append({"t": HOLD_S * u, "theta": th, "shift": shift, "right": (s_r, z_r), "left": left})
+        return out
+
+    def hold(self, backend):
+        """Stage 6, the first of the walk through: open the door further with the right palm and put
+        the back of the left hand on its far face too (:meth:`hold_plan`); both hands push. Returns
+        (contract, base plan)."""
+        fr = self._frame(backend)
+        R_pd, p_pd = fr
+        pts_r, pts_l, plan = [], [], []
+        for w in self.hold_plan(p_pd, R_pd):
+            th, sh = w["theta"], w["shift"]
+            s_r, z_r = w["right"]
+            pts_r.append((self._pel(fr, self._face_point(PUSH_HAND, th, -PUSH_DEPTH_M, s_r, z_r), sh), self._rot(fr, push_rot(th)), w["t"]))
+            if w["left"] is not None:
+                s_l, z_l, off = w["left"]
+                pts_l.append((self._pel(fr, self._face_point(HAND, th, off, s_l, z_l), sh), self._rot(fr, push_rot(th)), w["t"]))
+            plan.append((w["t"], sh))
+        c = self._contract("hold", {PUSH_HAND: self._waypoints(pts_r), HAND: self._waypoints(pts_l)},
+                           self._push_specs(PUSH_HAND) + self._push_specs(HAND), HOLD_STAGE_S,
+                           f"Push the door open further with the right palm, to about {math.degrees(HOLD_RAD):.0f} degrees, "
+                           f"stepping left behind its edge, and put the back of the left hand on the far side of the door too; "
+                           f"both hands push it ({PUSH_FORCE_RANGE_N[0]:g}-{PUSH_FORCE_RANGE_N[1]:g} N each).")
+        return c, plan
+
+    def walk_in_plan(self, p_pd: np.ndarray, R_pd: np.ndarray) -> list[dict]:
+        """The walk-in from the pelvis at ``p_pd`` (as :meth:`hold_plan`; "left": (s, z, off)): the
+        back of the left hand, pressed into the far face, holds the door and opens it to
+        :data:`WALK_IN_RAD`. First (:data:`WALK_IN_SIDESTEP_S`) the body steps right, away from the
+        leaf, the hand staying where it is on the face (its offset from the pelvis going to
+        :data:`WALK_IN_LEFT_PELVIS`'s y); then (at :data:`WALK_IN_SPEED_M_S` on average) the body walks forward
+        into the doorway beside the leaf while the hand slides along the face toward the hinge to
+        :data:`HOLD_LET_GO_M` from it (its offset going to :data:`WALK_IN_LEFT_PELVIS`'s x). The body
+        path is what keeps the hand there."""
+        z_l = float(p_pd[2]) + HOLD_LEFT_PELVIS_XZ[1]
+        s0 = self.est.width_m - PUSH_IN_FROM_EDGE_M - (HOLD_LEFT_PELVIS_XZ[0] - HOLD_RIGHT_PELVIS[0])
+        o0 = self._face_point(HAND, HOLD_RAD, 0.0, s0, z_l) - p_pd
+        o1 = R_pd @ np.array([WALK_IN_LEFT_PELVIS[0], WALK_IN_LEFT_PELVIS[1], HOLD_LEFT_PELVIS_XZ[1]])
+        # the forward part's length: the hand's slide along the face less its change of offset
+        dx = abs(float(self._face_point(HAND, WALK_IN_RAD, 0.0, HOLD_LET_GO_M, z_l)[0] - o1[0])
+                 - float(self._face_point(HAND, HOLD_RAD, 0.0, s0, z_l)[0] - o0[0]))
+        T_f = max(WALK_IN_FORWARD_MIN_S, dx / (WALK_IN_SPEED_M_S * (1.0 - RAMP)))
+        T = WALK_IN_SIDESTEP_S + T_f
+        n1, n2 = 4, 2 * N_PATH
+        out = []
+        for k in range(1, n1 + n2 + 1):
+            a = _smooth(min(1.0, k / n1))  # the sideways part
+            b = _ramp(max(0.0, (k - n1) / n2), RAMP)  # the forward part
+            t = WALK_IN_SIDESTEP_S * min(1.0, k / n1) + T_f * max(0.0, (k - n1) / n2)
+            th = HOLD_RAD + (WALK_IN_RAD - HOLD_RAD) * _smooth(t / T)
+            o = o0 + np.array([b * (o1[0] - o0[0]), a * (o1[1] - o0[1]), 0.0])
+            s = s0 + (HOLD_LET_GO_M - s0) * b
+            shift = (self._face_point(HAND, th, 0.0, s, z_l) - o - p_pd)[:2]
+            out.append({"t": t, "theta": th, "shift": shift, "right": None, "left": (s, z_l, -PUSH_DEPTH_M)})
+        return out
+
+    def _let_go(self, backend, fr, hand: str):
+        """A hand backs off the door's face (against its push, moving with the body), then tucks in
+        front of the hip: a waypoints motion."""
+        palm, R_palm = self.inst.palm_door(backend, hand)  # where the hand is on the door (proprioception)
+        off = palm - LET_GO_OFF_M * R_palm[:, 1]
+        return self._waypoints([(self._pel(fr, off), self._rot(fr, R_palm), LET_GO_S),
+                                (TUCK[hand], self._tuck_quat(hand), LET_GO_S + TUCK_S)])
+
+    def walk_in(self, backend):
+        """Stage 7: the right palm lets go (backs off the face, tucks in); the back of the left hand
+        holds the door open and slides along its far face while the body steps right and then forward
+        into the doorway beside the leaf (:meth:`walk_in_plan`). Returns (contract, base plan)."""
+        fr = self._frame(backend)
+        R_pd, p_pd = fr
+        pts, plan = [], []
+        for w in self.walk_in_plan(p_pd, R_pd):
+            s_l, z_l, off = w["left"]
+            pts.append((self._pel(fr, self._face_point(HAND, w["theta"], off, s_l, z_l), w["shift"]),
+                        self._rot(fr, push_rot(w["theta"])), w["t"]))
+            plan.append((w["t"], w["shift"]))
+        c = self._contract("walk_in", {HAND: self._waypoints(pts), PUSH_HAND: self._let_go(backend, fr, PUSH_HAND)},
+                           self._push_specs(HAND), plan[-1][0] + WALK_IN_END_S,
+                           f"Take the right hand off the door and tuck it in; hold the door open with the back of the left hand "
+                           f"({PUSH_FORCE_RANGE_N[0]:g}-{PUSH_FORCE_RANGE_N[1]:g} N) while stepping right and then forward into "
+                           f"the doorway, the hand sliding along the door toward its hinge.")
+        return c, plan
+
+    def walk_plan(self, p_pd: np.ndarray) -> list[tuple[float, np.ndarray]]:
+        """The walk's base plan from the pelvis at ``p_pd`` (door frame): [(t [s], pelvis shift)]: a
+        straight line at :data:`WALK_SPEED_M_S` to the goal :data:`WALK_PAST_M` past the wall's far
+        face, 5 cm right of the estimated doorway's centre line (away from the leaf)."""
+        hx, hy = self.est.hinge_xy
+        goal = np.array([hx + WALL_THICKNESS_M + WALK_PAST_M, hy - 0.5 * self.est.width_m - WALK_RIGHT_M]) - p_pd[:2]
+        T = float(np.linalg.norm(goal)) / (WALK_SPEED_M_S * (1.0 - RAMP))
+        return [(WALK_START_S, np.zeros(2))] + [(WALK_START_S + T * k / (2 * N_PATH), _ramp(k / (2 * N_PATH), RAMP) * goal)
+                                                for k in range(1, 2 * N_PATH + 1)]
+
     def walk(self, backend):
-        """Both hands tuck in; the body walks straight through the estimated doorway, 5 cm right of
-        its centre line (away from the open leaf; the leaf gives way, the jamb does not), until
-        the pelvis is 0.45 m past the wall's far face. Returns (contract, base plan)."""
-        from kpid.wire import LineMotion
+        """Stage 8: the left hand lets go of the door (backs off its face, tucks in) and the body walks
+        through the doorway (:meth:`walk_plan`). Returns (contract, base plan)."""
+        from kpid.wire import HoldMotion
 
         fr = self._frame(backend)
-        p_pd = fr[1]
-        hx, hy = self.est.hinge_xy
-        goal = np.array([hx + WALL_THICKNESS_M + WALK_PAST_M, hy - 0.5 * self.est.width_m - WALK_RIGHT_M])
-        d = goal - p_pd[:2]
-        T = float(np.linalg.norm(d)) / WALK_SPEED_M_S
-        plan = [(WALK_START_S, np.zeros(2)), (WALK_START_S + T, d)]
-        motions = {h: LineMotion(frame="pelvis", target_pos_m=TUCK[h], target_quat_wxyz=self._tuck_quat(h), duration_s=TUCK_S)
-                   for h in ("left", "right")}
-        c = self._contract("walk", motions, [], WALK_START_S + T + 1.0, "Tuck both hands in and walk straight through the doorway.")
+        plan = self.walk_plan(fr[1])
+        c = self._contract("walk", {HAND: self._let_go(backend, fr, HAND), PUSH_HAND: HoldMotion(frame="pelvis")}, [],
+                           plan[-1][0] + 1.0, "Let go of the door: take the left hand off it and tuck it in; walk through the "
+                           "doorway, keeping right, away from the door.")
         return c, plan
 
 
