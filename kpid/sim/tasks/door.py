@@ -278,7 +278,7 @@ HAND_BACK_M = 0.022  # the back of kpid's hand block from its palm point (6.7 cm
 HOLD_RAD = 90.0 * _DEG  # the hold stage opens the door this far
 HOLD_S = 4.0  # (the body's sideways speed stays under about 0.1 m/s, as in the pull: the stand-in's stepping keeps up)
 HOLD_STAGE_S = HOLD_S + 0.3
-HOLD_RIGHT_PELVIS = (0.27, 0.15, 0.30)  # the right palm point in the pelvis frame at the hold's end (on the far face)
+HOLD_RIGHT_PELVIS = (0.27, 0.15, 0.30)  # the right palm's reference (pressed into the far face) in the pelvis frame at the hold's end
 HOLD_LEFT_PELVIS_XZ = (0.30, 0.10)  # the left hand's point (x, z) in the pelvis frame at the hold's end (its back on the face)
 HOLD_LEFT_AT = 0.5  # the left hand 4 cm off the face at this fraction of the hold, pressed in at its end
 WALK_IN_RAD = 95.0 * _DEG  # the walk-in pushes the door open this far (or to its stop)
@@ -288,7 +288,9 @@ WALK_IN_SPEED_M_S = 0.10  # ... then forward at this cruise speed, the hand slid
 WALK_IN_FORWARD_MIN_S = 2.5
 RAMP = 0.2  # body moves speed up and slow down over this fraction of their time (:func:`_ramp`)
 WALK_IN_END_S = 0.3  # the contract's duration beyond its motion
-WALK_IN_LEFT_PELVIS = (0.05, 0.30)  # the left hand's point (x, y) in the pelvis frame at the walk-in's end
+WALK_IN_LEFT_PELVIS = (0.05, 0.32)  # the left hand's reference (x, y; pressed into the face) in the pelvis frame at the walk-in's end
+WALK_IN_LOWER_M = 0.04  # the pelvis lowered this much during the sidestep, and kept low through the walk: bent knees
+#   give the stand-in's legs room for a trailing foot (a straight knee at a step's lift-off made its leg IK diverge)
 HOLD_LET_GO_M = 0.40  # the left hand's contact this far from the estimated hinge at the walk-in's end (where it lets go)
 LET_GO_OFF_M = 0.06  # a hand backs this far off the door's face when it lets go ...
 LET_GO_S = 0.4  # ... in this time
@@ -907,11 +909,11 @@ class DoorInstance:
 
     def _set_base(self, backend, t_s: float, plan: list[tuple[float, np.ndarray]]) -> None:
         """Base path keyframes from the commanded pose now, displaced by ``plan`` [(t from now [s],
-        (dx, dy) in the door frame)]."""
+        (dx, dy) or (dx, dy, dz) in the door frame)]."""
         pos, yaw = self._base_now(backend, t_s)
         keys = [(float(t_s), tuple(pos), yaw)]
         for dt, dxy in plan:
-            dw = self.R_D @ np.array([dxy[0], dxy[1], 0.0])
+            dw = self.R_D @ np.array([dxy[0], dxy[1], dxy[2] if len(dxy) > 2 else 0.0])
             keys.append((float(t_s + dt), tuple(pos + dw), yaw))
         backend.set_base_path(keys)
 
@@ -1298,7 +1300,7 @@ class DoorCommander:
         at :data:`HOLD_LEFT_AT` of the stage, pressed :data:`PUSH_DEPTH_M` into it at the end."""
         s_r = self.est.width_m - PUSH_IN_FROM_EDGE_M
         z0 = float(p_pd[2])
-        o0 = self._face_point(PUSH_HAND, SWING_RAD, 0.0, s_r, z0 + PUSH_HEIGHT_ABOVE_PELVIS_M) - p_pd
+        o0 = self._face_point(PUSH_HAND, SWING_RAD, -PUSH_DEPTH_M, s_r, z0 + PUSH_HEIGHT_ABOVE_PELVIS_M) - p_pd
         o1 = R_pd @ np.asarray(HOLD_RIGHT_PELVIS)
         s_l = s_r - (HOLD_LEFT_PELVIS_XZ[0] - HOLD_RIGHT_PELVIS[0])
         out = []
@@ -1307,7 +1309,7 @@ class DoorCommander:
             th = SWING_RAD + (HOLD_RAD - SWING_RAD) * _smooth(u)
             o = o0 + _smooth(u) * (o1 - o0)
             z_r = z0 + float(o[2])
-            shift = (self._face_point(PUSH_HAND, th, 0.0, s_r, z_r) - o - p_pd)[:2]
+            shift = (self._face_point(PUSH_HAND, th, -PUSH_DEPTH_M, s_r, z_r) - o - p_pd)[:2]
             left = None
             if u >= HOLD_LEFT_AT - 1e-9:
                 off = 0.04 + (-PUSH_DEPTH_M - 0.04) * _smooth((u - HOLD_LEFT_AT) / (1.0 - HOLD_LEFT_AT))
@@ -1348,11 +1350,11 @@ class DoorCommander:
         path is what keeps the hand there."""
         z_l = float(p_pd[2]) + HOLD_LEFT_PELVIS_XZ[1]
         s0 = self.est.width_m - PUSH_IN_FROM_EDGE_M - (HOLD_LEFT_PELVIS_XZ[0] - HOLD_RIGHT_PELVIS[0])
-        o0 = self._face_point(HAND, HOLD_RAD, 0.0, s0, z_l) - p_pd
+        o0 = self._face_point(HAND, HOLD_RAD, -PUSH_DEPTH_M, s0, z_l) - p_pd
         o1 = R_pd @ np.array([WALK_IN_LEFT_PELVIS[0], WALK_IN_LEFT_PELVIS[1], HOLD_LEFT_PELVIS_XZ[1]])
         # the forward part's length: the hand's slide along the face less its change of offset
-        dx = abs(float(self._face_point(HAND, WALK_IN_RAD, 0.0, HOLD_LET_GO_M, z_l)[0] - o1[0])
-                 - float(self._face_point(HAND, HOLD_RAD, 0.0, s0, z_l)[0] - o0[0]))
+        dx = abs(float(self._face_point(HAND, WALK_IN_RAD, -PUSH_DEPTH_M, HOLD_LET_GO_M, z_l)[0] - o1[0])
+                 - float(self._face_point(HAND, HOLD_RAD, -PUSH_DEPTH_M, s0, z_l)[0] - o0[0]))
         T_f = max(WALK_IN_FORWARD_MIN_S, dx / (WALK_IN_SPEED_M_S * (1.0 - RAMP)))
         T = WALK_IN_SIDESTEP_S + T_f
         n1, n2 = 4, 2 * N_PATH
@@ -1364,8 +1366,9 @@ class DoorCommander:
             th = HOLD_RAD + (WALK_IN_RAD - HOLD_RAD) * _smooth(t / T)
             o = o0 + np.array([b * (o1[0] - o0[0]), a * (o1[1] - o0[1]), 0.0])
             s = s0 + (HOLD_LET_GO_M - s0) * b
-            shift = (self._face_point(HAND, th, 0.0, s, z_l) - o - p_pd)[:2]
-            out.append({"t": t, "theta": th, "shift": shift, "right": None, "left": (s, z_l, -PUSH_DEPTH_M)})
+            shift = (self._face_point(HAND, th, -PUSH_DEPTH_M, s, z_l) - o - p_pd)[:2]
+            out.append({"t": t, "theta": th, "shift": shift, "lower": WALK_IN_LOWER_M * a, "right": None,
+                        "left": (s, z_l, -PUSH_DEPTH_M)})
         return out
 
     def _let_go(self, backend, fr, hand: str):
@@ -1387,7 +1390,7 @@ class DoorCommander:
             s_l, z_l, off = w["left"]
             pts.append((self._pel(fr, self._face_point(HAND, w["theta"], off, s_l, z_l), w["shift"]),
                         self._rot(fr, push_rot(w["theta"])), w["t"]))
-            plan.append((w["t"], w["shift"]))
+            plan.append((w["t"], np.array([w["shift"][0], w["shift"][1], -w["lower"]])))
         c = self._contract("walk_in", {HAND: self._waypoints(pts), PUSH_HAND: self._let_go(backend, fr, PUSH_HAND)},
                            self._push_specs(HAND), plan[-1][0] + WALK_IN_END_S,
                            f"Take the right hand off the door and tuck it in; hold the door open with the back of the left hand "
