@@ -111,12 +111,13 @@ def _base_end(be, inst) -> np.ndarray:
     return inst.to_door(pos)[:2] - inst.base0[:2]
 
 
-def _stages(seed: int, overrides=None):
-    """The commander's six contracts with the world placed as each previous stage planned it
+def _stages(seed: int, overrides=None, reach: bool = True):
+    """The commander's eight contracts with the world placed as each previous stage planned it
     (the door and lever at their planned angles on the true hinge, the pelvis where the base plan
     ends, the arms by IK on the true lever / at the last waypoint). Returns (inst, backend,
     contracts, [(label, hand, waypoint time, IK solution)], the base keyframes each stage set,
-    the planned pelvis shifts after the pull and the swing)."""
+    the planned pelvis shifts after the pull, the swing, the hold and the walk-in). ``reach=False``
+    skips the ArmIK check of every waypoint (the arms are still placed by IK)."""
     rm = D._robot_model()
     inst = get_task("door").instance(seed, overrides)
     be = _backend(inst)
@@ -132,6 +133,8 @@ def _stages(seed: int, overrides=None):
     sols: list = []
 
     def check(c, hand, label):
+        if not reach:
+            return
         q = None
         for w in getattr(c.motions, hand).waypoints:
             if w.quat_wxyz is None:
@@ -168,10 +171,27 @@ def _stages(seed: int, overrides=None):
     check(cs[-1], D.PUSH_HAND, "swing")
     check(cs[-1], H, "swing")
     sh5 = _base_end(be, inst)
-    _place(be, inst, rm, sh5, D.SWING_RAD, 0.0, {})
+
+    def last(c, hand):
+        w = getattr(c.motions, hand).waypoints[-1]
+        return _ik(rm, hand, w.pos_m, quat_wxyz_to_matrix(np.array(w.quat_wxyz))).q_arm
+
+    qr, ql = last(cs[-1], D.PUSH_HAND), _ik(rm, H, D.TUCK[H], np.eye(3)).q_arm
+    _place(be, inst, rm, sh5, D.SWING_RAD, 0.0, {H: ql, D.PUSH_HAND: qr})
     cs.append(inst.revise(be, 22.0))
+    check(cs[-1], D.PUSH_HAND, "hold")
+    check(cs[-1], H, "hold")
+    sh6 = _base_end(be, inst)
+    _place(be, inst, rm, sh6, D.HOLD_RAD, 0.0, {H: last(cs[-1], H), D.PUSH_HAND: last(cs[-1], D.PUSH_HAND)})
+    cs.append(inst.revise(be, 26.5))
+    check(cs[-1], D.PUSH_HAND, "walk_in")
+    check(cs[-1], H, "walk_in")
+    sh7 = _base_end(be, inst)
+    _place(be, inst, rm, sh7, D.WALK_IN_RAD, 0.0, {H: last(cs[-1], H), D.PUSH_HAND: last(cs[-1], D.PUSH_HAND)})
+    cs.append(inst.revise(be, 45.0))
+    check(cs[-1], H, "walk")
     be.set_base_path = set_base
-    return inst, be, cs, sols, keys, sh3, sh5
+    return inst, be, cs, sols, keys, (sh3, sh5, sh6, sh7)
 
 
 # -- the door at rest, the latch ----------------------------------------------------------------------
@@ -393,15 +413,16 @@ def test_the_draws_stay_in_their_ranges_and_an_override_keeps_the_other_draws():
 
 
 def test_every_stage_validates_reaches_its_targets_and_keeps_the_body_off_the_leaf():
-    """Seeds 0-9: the six contracts come in order (grasp, unlatch, pull, reach, swing, walk; then
-    none), every waypoint with an orientation is reached by ArmIK within 2 mm with every joint
-    at least 0.1 rad inside its limits, the stage specs are the ones the docstring names, and the
-    planned pelvis keeps a 17 cm disc clear of the true leaf along the pull and the swing."""
+    """Seeds 0-9: the eight contracts come in order (grasp, unlatch, pull, reach, swing, hold,
+    walk_in, walk; then none), every waypoint with an orientation is reached by ArmIK within 2 mm
+    with every joint at least 0.1 rad inside its limits, the stage specs are the ones the docstring
+    names, and the planned pelvis keeps a 17 cm disc clear of the true leaf along the pull, the
+    swing, the hold and the walk-in (the door at its planned angles)."""
     worst = (0.0, math.inf)
     for seed in range(10):
-        inst, be, cs, sols, keys, sh3, sh5 = _stages(seed)
-        assert [c.id.rsplit("-", 1)[1] for c in cs] == ["grasp", "unlatch", "pull", "reach", "swing", "walk"]
-        assert inst.revise(be, 30.0) is None and len(keys) == 3
+        inst, be, cs, sols, keys, (sh3, sh5, sh6, sh7) = _stages(seed)
+        assert [c.id.rsplit("-", 1)[1] for c in cs] == ["grasp", "unlatch", "pull", "reach", "swing", "hold", "walk_in", "walk"]
+        assert inst.revise(be, 70.0) is None and len(keys) == 5
         for label, hand, t, s in sols:
             worst = (max(worst[0], s.pos_error_m), min(worst[1], s.limit_margin_rad))
             assert s.pos_error_m < 2e-3 and s.limit_margin_rad > 0.1, (seed, label, hand, t, s.pos_error_m, s.limit_margin_rad)
@@ -410,6 +431,11 @@ def test_every_stage_validates_reaches_its_targets_and_keeps_the_body_off_the_le
         assert {("open_x", "compliant", "translational"), ("open_y", "compliant", "translational"),
                 ("open_z", "compliant", "translational")} <= reqs["pull"]
         assert ("push", "constrained", "translational") in reqs["swing"] and not reqs["grasp"] and not reqs["walk"]
+        assert {("push_right", "constrained", "translational"), ("push_left", "constrained", "translational")} <= reqs["hold"]
+        assert ("push_left", "constrained", "translational") in reqs["walk_in"]
+        assert not any(n.endswith("_right") for n, _r, _s in reqs["walk_in"])
+        ranges = {sp.name: tuple(sp.force_range) for c in cs for sp in c.specs if sp.requirement == "constrained"}
+        assert set(ranges.values()) == {D.PUSH_FORCE_RANGE_N}
         W = inst.p.door_width_m
         pel = inst.base0[:2]
         for k in range(11):
@@ -420,6 +446,14 @@ def test_every_stage_validates_reaches_its_targets_and_keeps_the_body_off_the_le
             r0 = np.hypot(*(pel + sh3 - inst.est.hinge_xy))
             assert D.robot_clearance(pel + sh3 + u * (sh5 - sh3), th, W) > 0.0 or \
                 np.hypot(*(pel + sh3 + u * (sh5 - sh3))) > r0, (seed, "swing", k)
+        for c, kf, th0, th1 in (("hold", keys[2], D.SWING_RAD, D.HOLD_RAD), ("walk_in", keys[3], D.HOLD_RAD, D.WALK_IN_RAD)):
+            ts = [k[0] for k in kf]
+            for k in range(len(kf) - 1):
+                a, b = inst.to_door(np.asarray(kf[k][1]))[:2], inst.to_door(np.asarray(kf[k + 1][1]))[:2]
+                for j in range(5):
+                    u = j / 4
+                    th = th0 + (th1 - th0) * ((ts[k] + u * (ts[k + 1] - ts[k])) - ts[0]) / (ts[-1] - ts[0])
+                    assert D.robot_clearance(a + u * (b - a), th, W) > 0.0, (seed, c, k, j)
         walk_goal = inst.to_door(np.asarray(be.tracker.path.pose(1e6)[0]))
         assert walk_goal[0] == pytest.approx(inst.est.hinge_xy[0] + D.WALL_THICKNESS_M + D.WALK_PAST_M, abs=1e-6)
     assert worst[0] < 2e-3 and worst[1] > 0.1
@@ -427,26 +461,32 @@ def test_every_stage_validates_reaches_its_targets_and_keeps_the_body_off_the_le
 
 @pytest.mark.parametrize("width", [0.80, 0.90])
 def test_the_tracker_steps_back_round_the_swing_and_walks_through_without_touching_the_frame(width):
-    """The base paths the pull, the swing and the walk command, run on the stand-in tracker with the
-    arms PD-held beside the body and the door moved along the plan by setting its angle (3 to 50
-    degrees during the pull, 50 to 75 during the swing; fully open, 90, during the walk: a doorway
-    of this width): the robot stays upright, touches neither the leaf nor the wall nor a jamb,
-    and ends with both feet and the torso through the doorway (the success test passes)."""
+    """The base paths the pull, the swing, the hold, the walk-in and the walk command, run on the
+    stand-in tracker with the arms PD-held beside the body and the door moved along the plan by
+    setting its angle (3 to 50 degrees during the pull, 50 to 75 during the swing, 75 to 90 during
+    the hold, 90 to 95 during the walk-in and 95 during the walk, as the plans have it; held there
+    the leaf does not close behind the robot as its closer would): the robot stays upright,
+    touches neither the leaf nor the wall nor a jamb, and ends with both feet and the torso through
+    the doorway (the success test passes)."""
     seed = 3
-    _inst, _be, _cs, _sols, keys, _sh3, _sh5 = _stages(seed, {"door_width_m": width})
+    _inst, _be, cs, _sols, keys, _shifts = _stages(seed, {"door_width_m": width}, reach=False)
     inst = get_task("door").instance(seed, {"door_width_m": width})
     be = _backend(inst)
     ids = inst._need()
     d = be.mj_data
-    starts = {"pull": 1.0, "swing": 1.0 + D.PULL_STAGE_S + 0.5}
-    starts["walk"] = starts["swing"] + D.SWING_STAGE_S + 0.5
+    dur = {c.id.rsplit("-", 1)[1]: c.duration_s for c in cs}
+    names = ("pull", "swing", "hold", "walk_in", "walk")
+    starts = {"pull": 1.0}
+    for prev, name in zip(names, names[1:]):
+        starts[name] = starts[prev] + dur[prev] + 0.5
     path = []
-    for name, kf in zip(("pull", "swing", "walk"), keys):
+    for name, kf in zip(names, keys):
         t0 = kf[0][0]
         path += [(starts[name] + t - t0, p, y) for t, p, y in kf][(1 if path else 0):]
     be.set_base_path(path)
     inst.latch_limit = None
     inst._bolt_was_out = False
+    walk_in_s = dur["walk_in"] - D.WALK_IN_END_S
 
     def door(t):
         s = t * 1e-9
@@ -454,14 +494,18 @@ def test_the_tracker_steps_back_round_the_swing_and_walks_through_without_touchi
             th = D.AJAR_RAD
         elif s < starts["swing"] + D.PRESS_S:
             th = D.AJAR_RAD + (D.PULL_RAD - D.AJAR_RAD) * D._smooth((s - starts["pull"]) / D.PULL_S)
-        elif s < starts["walk"]:
+        elif s < starts["hold"]:
             th = D.PULL_RAD + (D.SWING_RAD - D.PULL_RAD) * D._smooth((s - starts["swing"] - D.PRESS_S) / D.SWING_S)
+        elif s < starts["walk_in"]:
+            th = D.SWING_RAD + (D.HOLD_RAD - D.SWING_RAD) * D._smooth((s - starts["hold"]) / D.HOLD_S)
+        elif s < starts["walk"]:
+            th = D.HOLD_RAD + (D.WALK_IN_RAD - D.HOLD_RAD) * D._smooth((s - starts["walk_in"]) / walk_in_s)
         else:
-            th = 0.5 * math.pi
+            th = D.WALK_IN_RAD
         d.qpos[ids.hinge_q], d.qvel[ids.hinge_v] = th, 0.0
         d.qpos[ids.lever_q] = D.LEVER_TRAVEL_RAD  # the bolt withdrawn: the latch leaves the door free
         if s >= starts["walk"]:
-            inst.stage = 6
+            inst.stage = 8
 
     t_end = path[-1][0] + 1.0
     t = _run(be, inst, t_end, each=door, kp=60.0)
@@ -573,3 +617,53 @@ def test_a_joint_pd_hand_on_the_true_lever_unlatches_and_pulls_the_door_open():
     assert math.degrees(inst.door_angle(be)) > 40.0 and inst.back_max > D.STEPPED_BACK_M
     assert st.metrics["peak_handle_force_n"] < D.GRASP_BREAK_ALONG_N and st.metrics["peak_handle_torque_nm"] < D.GRASP_BREAK_TORQUE_NM
     assert not inst.frame_contact and inst.contact_max == 0.0 and not inst.robot_fell(be)
+
+
+def test_the_hold_and_walk_in_plans_keep_the_hands_on_the_face_within_reach_on_a_continuous_body_path():
+    """Seeds 0-9, the hold and walk-in plans from the pelvis where the swing's and the hold's base
+    plans end: every hand reference lies on the estimated far face (its pushing side pressed
+    ``PUSH_DEPTH_M`` into it, or off it while the left hand comes in), between the hinge and the
+    free edge, and within 0.55 m of its shoulder (the pelvis frame); the door angles rise from the
+    swing's to the hold's to the walk-in's; the pelvis path starts where the previous stage's ends,
+    with no step between waypoints faster than 0.25 m/s, and the walk-in's left hand lets go
+    ``HOLD_LET_GO_M`` from the estimated hinge; the pelvis is lowered ``WALK_IN_LOWER_M`` by the
+    walk-in's sidestep and stays so."""
+    for seed in range(10):
+        inst, be, cs, _sols, keys, (sh3, sh5, sh6, sh7) = _stages(seed, reach=False)
+        cmd, est = inst.cmd, inst.est
+        R = np.eye(3)  # the pelvis's yaw is the door frame's throughout (the base paths keep it)
+        shoulder = {"left": np.array([0.0, 0.10, 0.29]), "right": np.array([0.0, -0.10, 0.29])}
+
+        def on_face(hand, th, p, off):
+            side = D.PALM_SURFACE_M if hand == D.PUSH_HAND else D.HAND_BACK_M
+            c = np.array([*est.hinge_xy, 0.0])
+            q = D.door_rot(th).T @ (p - c)  # leaf frame: x through the leaf, -y along it
+            assert q[0] == pytest.approx(D.DOOR_THICKNESS_M + side + off, abs=1e-9), (seed, hand)
+            assert 0.2 < -q[1] < est.width_m, (seed, hand, -q[1])
+
+        for name, sh_from, plan_fn, th_from in (("hold", sh5, cmd.hold_plan, D.SWING_RAD),
+                                                ("walk_in", sh6, cmd.walk_in_plan, D.HOLD_RAD)):
+            p0 = inst.base0 + np.array([sh_from[0], sh_from[1], 0.0])
+            plan = plan_fn(p0, R)
+            t_prev, sh_prev, th_prev = 0.0, np.zeros(2), th_from
+            for w in plan:
+                assert w["t"] > t_prev and w["theta"] >= th_prev - 1e-12, (seed, name)
+                step = np.linalg.norm(np.asarray(w["shift"]) - sh_prev)
+                assert step <= 0.25 * (w["t"] - t_prev) + 1e-9, (seed, name, w["t"], step)
+                pel = p0 + np.array([w["shift"][0], w["shift"][1], 0.0])
+                for hand in ("right", "left"):
+                    if w.get(hand) is None:
+                        continue
+                    s, z, off = (*w[hand], -D.PUSH_DEPTH_M) if len(w[hand]) == 2 else w[hand]
+                    p = cmd._face_point(hand, w["theta"], off, s, z)
+                    on_face(hand, w["theta"], p, off)
+                    assert np.linalg.norm(p - pel - shoulder[hand]) < 0.55, (seed, name, hand, w["t"])
+                t_prev, sh_prev, th_prev = w["t"], np.asarray(w["shift"]), w["theta"]
+            assert th_prev == pytest.approx(D.HOLD_RAD if name == "hold" else D.WALK_IN_RAD)
+            end = sh6 if name == "hold" else sh7
+            np.testing.assert_allclose(sh_from + sh_prev, end, atol=1e-9)
+        assert plan[-1]["left"][0] == pytest.approx(D.HOLD_LET_GO_M)
+        sidestep = [w for w in plan if w["t"] <= D.WALK_IN_SIDESTEP_S + 1e-9]
+        assert sidestep[-1]["lower"] == pytest.approx(D.WALK_IN_LOWER_M) and plan[-1]["lower"] == pytest.approx(D.WALK_IN_LOWER_M)
+        assert keys[3][-1][1][2] == pytest.approx(keys[3][0][1][2] - D.WALK_IN_LOWER_M)
+        assert keys[4][-1][1][2] == pytest.approx(keys[3][-1][1][2])
