@@ -1357,7 +1357,7 @@ class DoorCommander:
                  - float(self._face_point(HAND, HOLD_RAD, -PUSH_DEPTH_M, s0, z_l)[0] - o0[0]))
         T_f = max(WALK_IN_FORWARD_MIN_S, dx / (WALK_IN_SPEED_M_S * (1.0 - RAMP)))
         T = WALK_IN_SIDESTEP_S + T_f
-        n1, n2 = 4, 2 * N_PATH
+        n1, n2 = 4, N_PATH + 3
         out = []
         for k in range(1, n1 + n2 + 1):
             a = _smooth(min(1.0, k / n1))  # the sideways part
