@@ -12,7 +12,8 @@ both feet and the torso to pass through the doorway". Scene: ``kpid/models/scene
 
 Every number below was chosen from that description, from common interior-door hardware and
 from the G1's reach (ArmIK, :mod:`kpid.sim.reach`) before any of kpid's controllers ran on this
-scene; none was tuned on a controller's outcome. Units SI, angles in rad. The door frame D: origin
+scene; none was tuned on a controller's outcome, except the walk-through stages' (stage 5 below:
+redesigned after the first KPI trial, seed 0, failed the walk). Units SI, angles in rad. The door frame D: origin
 at the hinge axis on the floor, x through the wall (away from the robot), y to the robot's left,
 z up; the robot starts facing +x (the stance's pelvis 0.784 m above the floor, its shoulder
 joints 0.29 m above the pelvis, 0.10 m to either side).
@@ -132,13 +133,38 @@ The stages (:class:`DoorCommander`; every contract validated by ``kpid.wire.chec
    width + 0.30 m from the hinge, 5 cm left of the doorway's centre line), outside the leaf's swing.
    Specs: the push *constrained* to 10-30 N into the leaf (along the right palm's y; ADA caps a
    door's opening force at 22 N), compliant in the face's plane and about every palm axis.
-5. **walk through** (contract: the walk + 1.2 s): both hands tuck in front of the hips, fingers
-   forward (0.8 s; the robot is then narrower than with its hands beside the thighs) and the body
-   walks 0.4 m/s straight through the estimated doorway, 5 cm right of its centre line (away from
-   the open leaf: the leaf gives way, the jamb does not), until the pelvis is 0.45 m past the wall's
-   far face. At 75 degrees a 0.80 m leaf leaves about 0.55 m between its edge and the jamb, about
-   the robot's width, and the door starts closing (5-8 s from 90 to 12 degrees) once the right hand
-   lets go: the robot may push the leaf open further on its way (``door_robot_contact_max_n``).
+5. **walk through**, in three contracts (stages 6-8 of the commander; the paper's fifth stage):
+   (a) *hold* (4 s; contract 4.3 s): the right palm's reference stays pressed 8 cm into the far
+   face 3 cm in from the estimated free edge and opens the door from 75 to 90 degrees along the
+   estimated arc, its offset from the pelvis going to (0.27, 0.15, 0.30) m while the body steps
+   left, behind the leaf's edge; the back of the left hand (2.2 cm from its palm point) comes to
+   the far face 3 cm nearer the hinge, 0.10 m above the pelvis, 4 cm off it half-way and pressed 8
+   cm in at the end. Both hands *constrained* to 10-30 N along the palm's y (into the face),
+   compliant in the face's plane and about every palm axis. (b) *walk-in* (contract: its motion
+   + 0.3 s, 10-11 s for seeds 0-3): the right hand backs 6 cm off the face and tucks in; the back of the
+   left hand holds the door (the same constrained push) and opens it on to 95 degrees (or its 100-degree
+   stop) while the body first sidesteps right (2 s; the hand's reference offset going to 0.32 m
+   left of the pelvis) lowering the pelvis 4 cm, then walks forward at 0.10 m/s cruise
+   (trapezoidal speed, 20 % ramps) into the doorway beside the leaf while the hand slides along the
+   face toward the hinge to 0.40 m from it (its offset going to 0.05 m ahead of the pelvis). (c)
+   *walk* (contract: the walk + 1.0 s): the left hand backs off the face and tucks in, the right
+   holds; the body walks (0.3 m/s cruise, trapezoidal) straight to 5 cm right of the estimated
+   doorway's centre line (away from the leaf) and 0.45 m past the wall's far face. The closer
+   then swings the door shut behind the robot.
+
+   **These walk-through stages were redesigned after the first KPI trial (seed 0) failed the walk:
+   the door closer shut the door on the robot.** That trial (progress 0.8) tucked both hands at the
+   swing's end (75 degrees) and walked 0.4 m/s straight through; the closing leaf met the robot
+   (4547 N leaf-robot contact). The hold and the walk-in keep a hand on the door until the body is
+   in the doorway beside the leaf. While they were being made to work, runs on seeds 0 and 1 showed
+   the stand-in tracker's feet falling behind a body faster than about 0.1 m/s: a trailing leg went
+   straight and its next step's leg IK diverged, flinging the leg (into the leaf, 1-2 kN); hence
+   the walk-in's slow cruise, the lowered pelvis (bent knees give a trailing foot room) and the
+   trapezoidal speeds (a smoothstep's peak is 1.5 times its mean). The walk's 0.3 m/s is faster
+   than that; with the pelvis lowered no leg failed in the runs made (seeds 0-3, 1 trial each).
+   So these numbers were chosen after seeing results on seeds 0-3, unlike everything above; the
+   scene, its randomisation and the success test are unchanged (c0bfb11). Held-out seeds 100-119
+   are the test of this redesign. ArmIK reaches every hold and walk-in waypoint for seeds 0-9.
 
 The body's motions are the stand-in tracker's (``backend.set_base_path``, commanded by the task in
 ``revise``, as a whole-body tracker takes a base command); the hands' references are in the pelvis
@@ -152,9 +178,13 @@ ended: the pelvis at least 0.3 m behind its start along D's x, the door open at 
 the grasp held), swung open (when the walk begins: the door open so far that the leaf's free edge
 has crossed the doorway's centre line, 62-63 degrees), walked through (success: every contact
 sphere of both feet and every collision geom of the torso entirely 2 cm past the wall's far face,
-x_D > 0.12 m). Failed early: the grasp missed or lost, the door still latched after the unlatch
+x_D > 0.12 m; checked from the hold on). The commander's eight contracts map onto these five:
+grasp, unlatch, pull (stepped back), reach + swing (swung open), hold + walk-in + walk (walked
+through). Failed early: the grasp missed or lost, the door still latched after the unlatch
 stage (the commander stops), the robot fell, the simulation diverged, or the walk's base path
-ended 2 s ago without the robot through. Trial limit 45 s (the stages take about 26 s).
+ended 2 s ago without the robot through. Trial limit 45 s after the first contract (success
+came at 40.7-42.4 s of simulated time, 39.7-41.4 s after the first contract, for seeds 0-3: the
+margin is small).
 
 Metrics: ``stages_completed``, the five stage flags, ``door_angle_deg`` (now) and
 ``door_angle_max_deg``, ``lever_angle_max_deg``, ``latched`` (now), ``grasp_attached``,
