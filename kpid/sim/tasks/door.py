@@ -183,7 +183,7 @@ grasp, unlatch, pull (stepped back), reach + swing (swung open), hold + walk-in 
 through). Failed early: the grasp missed or lost, the door still latched after the unlatch
 stage (the commander stops), the robot fell, the simulation diverged, or the walk's base path
 ended 2 s ago without the robot through. Trial limit 45 s after the first contract (success
-came at 40.7-42.4 s of simulated time, 39.7-41.4 s after the first contract, for seeds 0-3: the
+came at 40.7-42.2 s of simulated time, about 39.7-41.2 s after the first contract, for seeds 0-3: the
 margin is small).
 
 Metrics: ``stages_completed``, the five stage flags, ``door_angle_deg`` (now) and
@@ -1323,11 +1323,12 @@ class DoorCommander:
         {"t", "theta" (the door), "shift" (the pelvis, door x, y), "right": (s, z), "left": (s, z, off)}
         (a hand's point ``s`` from the estimated hinge along the far face, at height z, its pushing
         side ``off`` off it). The right palm stays 3 cm in from the estimated free edge and opens the
-        door from the swing's angle to :data:`HOLD_RAD`, its offset from the pelvis going to
-        :data:`HOLD_RIGHT_PELVIS`: the body path is what keeps it there (the body steps left, behind
-        the leaf's free edge). The left hand comes to the
-        face 3 cm nearer the hinge and below the right palm (:data:`HOLD_LEFT_PELVIS_XZ`): 4 cm off it
-        at :data:`HOLD_LEFT_AT` of the stage, pressed :data:`PUSH_DEPTH_M` into it at the end."""
+        door from the swing's angle to :data:`HOLD_RAD`, its reference (pressed :data:`PUSH_DEPTH_M`
+        into the face) going from the swing's last one to :data:`HOLD_RIGHT_PELVIS` from the pelvis:
+        the body path is what keeps it there (the body steps left, behind the leaf's free edge). The
+        left hand comes to the face 3 cm nearer the hinge and below the right palm
+        (:data:`HOLD_LEFT_PELVIS_XZ`): 4 cm off it at :data:`HOLD_LEFT_AT` of the stage, pressed
+        :data:`PUSH_DEPTH_M` into it at the end."""
         s_r = self.est.width_m - PUSH_IN_FROM_EDGE_M
         z0 = float(p_pd[2])
         o0 = self._face_point(PUSH_HAND, SWING_RAD, -PUSH_DEPTH_M, s_r, z0 + PUSH_HEIGHT_ABOVE_PELVIS_M) - p_pd
@@ -1373,11 +1374,12 @@ class DoorCommander:
         """The walk-in from the pelvis at ``p_pd`` (as :meth:`hold_plan`; "left": (s, z, off)): the
         back of the left hand, pressed into the far face, holds the door and opens it to
         :data:`WALK_IN_RAD`. First (:data:`WALK_IN_SIDESTEP_S`) the body steps right, away from the
-        leaf, the hand staying where it is on the face (its offset from the pelvis going to
-        :data:`WALK_IN_LEFT_PELVIS`'s y); then (at :data:`WALK_IN_SPEED_M_S` on average) the body walks forward
-        into the doorway beside the leaf while the hand slides along the face toward the hinge to
-        :data:`HOLD_LET_GO_M` from it (its offset going to :data:`WALK_IN_LEFT_PELVIS`'s x). The body
-        path is what keeps the hand there."""
+        leaf, the hand staying where it is on the face (its reference's offset from the pelvis going
+        to :data:`WALK_IN_LEFT_PELVIS`'s y) and the pelvis going down by ``"lower"``
+        (:data:`WALK_IN_LOWER_M`); then (at :data:`WALK_IN_SPEED_M_S` cruise, :func:`_ramp`) the body
+        walks forward into the doorway beside the leaf while the hand slides along the face toward
+        the hinge to :data:`HOLD_LET_GO_M` from it (its offset going to :data:`WALK_IN_LEFT_PELVIS`'s
+        x). The body path is what keeps the hand there."""
         z_l = float(p_pd[2]) + HOLD_LEFT_PELVIS_XZ[1]
         s0 = self.est.width_m - PUSH_IN_FROM_EDGE_M - (HOLD_LEFT_PELVIS_XZ[0] - HOLD_RIGHT_PELVIS[0])
         o0 = self._face_point(HAND, HOLD_RAD, -PUSH_DEPTH_M, s0, z_l) - p_pd
