@@ -141,7 +141,7 @@ The stages (:class:`DoorCommander`; every contract validated by ``kpid.wire.chec
    the far face 3 cm nearer the hinge, 0.10 m above the pelvis, 4 cm off it half-way and pressed 8
    cm in at the end. Both hands *constrained* to 10-30 N along the palm's y (into the face),
    compliant in the face's plane and about every palm axis. (b) *walk-in* (contract: its motion
-   + 0.3 s, 10-11 s for seeds 0-3): the right hand backs 6 cm off the face and tucks in; the back of the
+   + 0.3 s, 10-11 s for seeds 0-5): the right hand backs 6 cm off the face and tucks in; the back of the
    left hand holds the door (the same constrained push) and opens it on to 95 degrees (or its 100-degree
    stop) while the body first sidesteps right (2 s; the hand's reference offset going to 0.32 m
    left of the pelvis) lowering the pelvis 4 cm, then walks forward at 0.10 m/s cruise
@@ -161,8 +161,8 @@ The stages (:class:`DoorCommander`; every contract validated by ``kpid.wire.chec
    straight and its next step's leg IK diverged, flinging the leg (into the leaf, 1-2 kN); hence
    the walk-in's slow cruise, the lowered pelvis (bent knees give a trailing foot room) and the
    trapezoidal speeds (a smoothstep's peak is 1.5 times its mean). The walk's 0.3 m/s is faster
-   than that; with the pelvis lowered no leg failed in the runs made (seeds 0-3, 1 trial each).
-   So these numbers were chosen after seeing results on seeds 0-3, unlike everything above; the
+   than that; with the pelvis lowered no leg failed in the runs made (seeds 0-5, KPI, 1 trial each).
+   So these numbers were chosen after seeing results on seeds 0-3 (4 and 5 run after), unlike everything above; the
    scene, its randomisation and the success test are unchanged (c0bfb11). Held-out seeds 100-119
    are the test of this redesign. ArmIK reaches every hold and walk-in waypoint for seeds 0-9.
 
@@ -183,7 +183,7 @@ grasp, unlatch, pull (stepped back), reach + swing (swung open), hold + walk-in 
 through). Failed early: the grasp missed or lost, the door still latched after the unlatch
 stage (the commander stops), the robot fell, the simulation diverged, or the walk's base path
 ended 2 s ago without the robot through. Trial limit 45 s after the first contract (success
-came at 40.7-42.2 s of simulated time, about 39.7-41.2 s after the first contract, for seeds 0-3: the
+came at 40.7-42.2 s of simulated time, about 39.7-41.2 s after the first contract, for seeds 0-5: the
 margin is small).
 
 Metrics: ``stages_completed``, the five stage flags, ``door_angle_deg`` (now) and
