@@ -2,8 +2,9 @@
 rules, ``kpid eval``'s own trial function), cut short: the trial must get through its first stage.
 
 The comparisons (20 trials per cell, four controllers) come from ``kpid eval`` (README); these
-catch a task or a commander that no longer gets off the ground. The latch logic and the pen's
-contact logic have their own tests (``test_door_scene.py``, ``test_writing_scene.py``).
+catch a task or a commander that no longer gets off the ground. The door's short KPI trial is in
+``test_door_kpi.py``; the latch logic and the pen's contact logic have their own tests
+(``test_door_scene.py``, ``test_writing_scene.py``).
 """
 
 from __future__ import annotations
