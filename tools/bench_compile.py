@@ -8,7 +8,7 @@ wall time [ms] and the size of the waypoints cores' nearest-point grid:
 - ``wpdos``: the issue's 3600 s two-waypoint path (compiled *without* validation: the acceptance
   limits now reject it, but the core's construction must stay bounded even so);
 - ``wp_slow``: waypoints at 1e-3 m/s (the slowest accepted speed; compiled without validation too);
-- ``wp_2m_s``: a 2 m/s 5-waypoint path; ``circle``: a 0.1 m circle, 2 turns;
+- ``wp_2m_s``: a 2 m/s 5-waypoint path; ``wp_256``: 256 waypoints (the most accepted) over 510 s; ``circle``: a 0.1 m circle, 2 turns;
 - every task's contracts for seed 0 (winch, box_lift, box_transport, door's first, drawer, writing).
 
 Usage: ``python tools/bench_compile.py [--repeat N]``. Timings depend on the machine's load.
@@ -44,7 +44,11 @@ def synthetic():
         ([0.35, -0.2, 0.0], [0.35, -0.3, 0.1], [0.25, -0.3, 0.2], [0.3, -0.1, 0.1], [0.35, -0.2, 0.0])]}}, "specs": []}
     circle = {"id": "circle", "motions": {"right": {"type": "circle", "frame": "pelvis", "centre_m": [0.25, -0.2, 0.05],
               "axis": [1.0, 0.0, 0.0], "revolutions": 2.0, "rate_rad_s": 1.0}}, "specs": []}
-    return [msgspec.convert(d, Contract) for d in (wpdos, slow, fast, circle)]
+    rng = np.random.default_rng(0)
+    many = {"id": "wp_256", "motions": {"right": {"type": "waypoints", "frame": "pelvis", "waypoints": [
+        {"pos_m": [0.3 + 0.05 * float(rng.uniform(-1, 1)), -0.2 + 0.05 * float(rng.uniform(-1, 1)), 0.0],
+         "time_s": 0.5 + 2.0 * k} for k in range(256)]}}, "specs": []}
+    return [msgspec.convert(d, Contract) for d in (wpdos, slow, fast, many, circle)]
 
 
 def task_contracts(seed: int = 0):

@@ -30,6 +30,11 @@ from kpid.kernel.motion.base import (
 
 _TINY_SPEED = 1e-12  # [m per nominal s]
 _GRID_DS = 0.01  # phase step of the path grid direction_phase searches [nominal s]
+#: Most points of that grid, whatever the path's duration: a longer path gets a coarser grid
+#: (600 s, the longest accepted, is one point per 0.15 s, still >= 6 points in the 1 s search
+#: window). Bounds the core's construction (issue 15 §1: a 3600 s path built a 360,001-point grid
+#: in 3.6 s inside the control tick); evaluated vectorised, 4096 points cost ~1 ms.
+GRID_MAX_POINTS = 4096
 
 
 class WaypointsCore(MotionCore):
@@ -74,11 +79,22 @@ class WaypointsCore(MotionCore):
         )
         self._end = MotionSample(self.positions[-1], R[-1], _ZERO3, _ZERO3)
         # the path sampled on a fine phase grid, for direction_phase's nearest-point search
-        n = max(2, int(math.ceil(self.s_end / _GRID_DS)) + 1)
+        n = min(GRID_MAX_POINTS, max(2, int(math.ceil(self.s_end / _GRID_DS)) + 1))
         self._grid_s = readonly(np.linspace(0.0, self.s_end, n))
-        self._grid_p = readonly(np.array([self.sample(float(x)).pos for x in self._grid_s]))
+        self._grid_p = readonly(self._positions_at(self._grid_s))
         self.grid_s_list = self._grid_s.tolist()
         self._grid_pl = [tuple(p) for p in self._grid_p.tolist()]
+
+    def _positions_at(self, s: np.ndarray) -> np.ndarray:
+        """(n, 3) spline positions at the phases ``s`` (n,), in [0, s_end]: ``sample(s).pos`` for
+        all of them at once (cost linear in n, no Python loop)."""
+        T = np.asarray(self.times)
+        i = np.clip(np.searchsorted(T, s, side="right") - 1, 0, len(self._h) - 1)
+        tau = ((s - T[i]) / np.asarray(self._h)[i])[:, None]
+        c = self._coef[i]  # (n, 4, 3)
+        p = c[:, 0] + tau * (c[:, 1] + tau * (c[:, 2] + tau * c[:, 3]))
+        p[s >= self.s_end] = self.positions[-1]
+        return p
 
     def _segment(self, s: float) -> tuple[int, float]:
         i = bisect.bisect_right(self.times, s) - 1
