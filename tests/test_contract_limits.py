@@ -45,3 +45,136 @@ def test_waypoints_grid_matches_sample():
     c = WaypointsCore(np.zeros(3), np.eye(3), wps)
     ref = np.array([c.sample(float(x)).pos for x in c.grid_s_list])
     assert np.allclose(ref, c._grid_p, atol=1e-12, rtol=0)
+
+
+# -- §2: acceptance limits ---------------------------------------------------------------------------
+
+import pytest  # noqa: E402
+
+from kpid.config import load_config  # noqa: E402
+from kpid.wire import accept_contract, check_contract, encode, validate_contract  # noqa: E402
+from kpid.wire import limits as L  # noqa: E402
+from kpid.wire.validate import validate_reference  # noqa: E402
+
+SAFETY = load_config().safety
+
+
+def _line(**kw):
+    m = {"type": "line", "frame": "pelvis", "target_pos_m": [0.3, -0.2, 0.0], "speed_m_s": 0.1}
+    m.update(kw)
+    return {"id": "t", "motions": {"right": m}, "specs": []}
+
+
+def _circle(**kw):
+    m = {"type": "circle", "frame": "pelvis", "centre_m": [0.3, -0.2, 0.0], "axis": [1.0, 0.0, 0.0],
+         "revolutions": 1.0, "rate_rad_s": 1.0}
+    m.update(kw)
+    return {"id": "t", "motions": {"right": m}, "specs": []}
+
+
+def _band(lo, hi):
+    c = _line()
+    c["specs"] = [{"hand": "right", "space": "translational", "requirement": "constrained",
+                   "direction": {"kind": "axis", "frame": "pelvis", "axis": [1.0, 0.0, 0.0]},
+                   "force_range": [lo, hi], "channels": ["feedforward"]}]
+    return c
+
+
+ABSURD = {
+    "wpdos": (WPDOS, "motions.right.waypoints[1].time_s"),
+    "line to x = 9.9 m": (_line(target_pos_m=[9.9, -0.2, 0.0]), "motions.right.target_pos_m"),
+    "hold at -9.9 m": ({"id": "t", "motions": {"right": {"type": "hold", "frame": "pelvis",
+                        "target_pos_m": [-9.9, 0.0, 0.0]}}, "specs": []}, "motions.right.target_pos_m"),
+    "circle centred 15 m away": (_circle(centre_m=[15.0, 0.0, 0.0], radius_m=0.1), None),  # |x| > 10: schema
+    "circle centred 5 m away": (_circle(centre_m=[5.0, 0.0, 0.0], radius_m=0.1), "motions.right.centre_m"),
+    "1.5 m circle at 10 rad/s": (_circle(radius_m=1.5, rate_rad_s=10.0), "motions.right.rate_rad_s"),
+    "[500, 500] N band": (_band(500.0, 500.0), "specs[0].force_range[0]"),
+    "[10, 200] N band": (_band(10.0, 200.0), "specs[0].force_range[1]"),
+    "timeout_s 5e-324": ({**_line(), "timeout_s": 5e-324}, "timeout_s"),
+    "duration_s 1e-3": ({**_line(), "duration_s": 1e-3}, "duration_s"),
+    "line speed 1e-300": (_line(speed_m_s=1e-300), "motions.right.speed_m_s"),
+    "line speed 1.9 m/s": (_line(speed_m_s=1.9), "motions.right.speed_m_s"),
+    "line duration 1e-4 s": (_line(speed_m_s=None, duration_s=1e-4), "motions.right.duration_s"),
+    "line duration 3000 s": (_line(speed_m_s=None, duration_s=3000.0), "motions.right.duration_s"),
+    "offset 0.5 m in 0.1 s": (_line(target_pos_m=None, offset_m=[0.5, 0.0, 0.0], speed_m_s=None, duration_s=0.1),
+                              "motions.right.duration_s"),
+    "waypoints at 1e-300 m/s": ({"id": "t", "motions": {"right": {"type": "waypoints", "frame": "pelvis", "waypoints": [
+        {"pos_m": [0.3, -0.15, -0.1], "speed_m_s": 1e-300}]}}, "specs": []}, "motions.right.waypoints[0].speed_m_s"),
+    "waypoints 0.7 m at 1e-3 m/s": ({"id": "t", "motions": {"right": {"type": "waypoints", "frame": "pelvis", "waypoints": [
+        {"pos_m": [0.3, -0.15, -0.1], "speed_m_s": 1e-3}, {"pos_m": [0.3, -0.15, 0.6], "speed_m_s": 1e-3}]}},
+        "specs": []}, "motions.right.waypoints[1].speed_m_s"),
+    "waypoints 0.5 m in 0.1 s": ({"id": "t", "motions": {"right": {"type": "waypoints", "frame": "pelvis", "waypoints": [
+        {"pos_m": [0.3, -0.15, -0.1], "time_s": 1.0}, {"pos_m": [0.3, -0.15, 0.4], "time_s": 1.1}]}},
+        "specs": []}, "motions.right.waypoints[1].time_s"),
+    "circle taking 1e4 s": (_circle(revolutions=100.0, rate_rad_s=0.05), "motions.right.rate_rad_s"),
+}
+
+
+@pytest.mark.parametrize("name", list(ABSURD))
+def test_absurd_contract_is_rejected_naming_its_field(name):
+    c, field = ABSURD[name]
+    got, reply = accept_contract(encode(c), SAFETY)
+    assert got is None, f"{name}: accepted"
+    paths_ = [e.path for e in reply.errors]
+    if field is not None:
+        assert field in paths_, (name, [(e.path, e.reason) for e in reply.errors])
+
+
+def test_config_limits_need_the_config():
+    # without the [safety] table the speed and wrench limits are not applied (the others are)
+    assert validate_contract(_band(500.0, 500.0)) == []
+    assert validate_contract(_circle(radius_m=0.5, rate_rad_s=4.0)) == []
+    assert [e.path for e in validate_contract(_band(500.0, 500.0), SAFETY)] == ["specs[0].force_range[0]",
+                                                                                "specs[0].force_range[1]"]
+
+
+def test_streamed_target_out_of_reach_is_rejected():
+    r = {"seq": 1, "hand": "right", "frame": "pelvis", "pos_m": [5.0, 0.0, 0.0], "quat_wxyz": [1.0, 0.0, 0.0, 0.0]}
+    errs = validate_reference(r)
+    assert [e.path for e in errs] == ["pos_m"] and "reach" in errs[0].reason
+    assert validate_reference({**r, "pos_m": [0.3, -0.2, 0.0]}) == []
+
+
+def test_limits_reasonable_values():
+    assert L.TIME_MIN_S < 0.05 and L.MOTION_DURATION_MAX_S <= L.DURATION_MAX_S and L.SPEED_MIN_M_S <= 1e-3
+    assert 0.76 < L.REACH_RADIUS_M < L.POS_MAX_M
+
+
+# -- every task's contracts still pass --------------------------------------------------------------
+
+
+def _task_contracts(name: str, seed: int):
+    from kpid.backend.mujoco_backend import MujocoBackend
+    from kpid.sim.tasks import get_task
+
+    cfg = load_config()
+    inst = get_task(name).instance(seed)
+    be = MujocoBackend(cfg.model_path(), cfg.sim, scene=inst.scene_path, palms=dict(cfg.model.palms))
+    be.reset(q_motor_init=inst.initial_q_motor())
+    inst.setup(be)
+    cs = [inst.contract(be)]
+    for t in (1.0, 4.0, 7.5, 13.0, 22.0):
+        c = inst.revise(be, t)
+        if c is not None:
+            cs.append(c)
+    return cs
+
+
+@pytest.mark.parametrize("name", ["winch", "box_lift", "box_transport", "drawer", "writing"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_task_contracts_pass_the_limits(name, seed):
+    cs = _task_contracts(name, seed)
+    assert len(cs) >= 1
+    for c in cs:
+        assert validate_contract(c, SAFETY) == [], c.id
+        check_contract(c, SAFETY)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_door_contracts_pass_the_limits(seed):
+    import test_door_scene as TD  # the door's eight stages with the world placed as planned
+
+    cs = TD._stages(seed, reach=False)[2]
+    assert len(cs) == 8
+    for c in cs:
+        assert validate_contract(c, SAFETY) == [], c.id

@@ -203,7 +203,7 @@ class GatewayChild(Child):
 
         now = time.monotonic_ns()
         try:
-            contract, reply = accept_contract(data)
+            contract, reply = accept_contract(data, self.cfg.safety)  # the config's speed and wrench limits too
         except Exception as exc:  # noqa: BLE001 - a validator bug must still give a rejection
             contract, reply = None, SubmitReply(accepted=False, id=None, errors=fallback_errors(data, exc))
         if contract is None:

@@ -236,7 +236,7 @@ def try_contract(cfg, data: bytes, *, task: str | None = None, seed: int = 0, se
     from kpid.sim.stages import StageLoop
     from kpid.wire import accept_contract
 
-    contract, reply = accept_contract(data)
+    contract, reply = accept_contract(data, cfg.safety)  # as the daemon accepts it (its [safety] limits too)
     scene = task or "empty"
     rep = TryReport(accepted=contract is not None, contract_id=reply.id, scene=scene, seed=seed, controller=controller)
     if contract is None:

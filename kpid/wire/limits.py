@@ -57,3 +57,28 @@ TORQUE_MAX_NM = 50.0
 STIFFNESS_MAX_N_M = 5000.0
 STIFFNESS_MAX_NM_RAD = 500.0
 """|bound| of a rotational (torque) range [N·m]."""
+
+# ----------------------------------------------------------------------------- acceptance limits
+# (issue 15 §1–§2) Checked by kpid.wire.validate's rules, not in the JSON Schemas: what the robot
+# cannot or must not do. Two more come from the daemon's configuration when the caller passes its
+# ``[safety]`` table (the daemon, ``kpid try``): nominal speeds <= ``max_palm_speed_m_s`` and
+# translational force bounds within ±``max_wrench_n``.
+
+REACH_RADIUS_M = 1.0
+"""Largest distance [m] of a palm position from the pelvis origin, for positions in the
+``pelvis``, ``world`` and ``torso`` frames (all three have their origin at, or 4 cm from, the
+pelvis). The G1's shoulder is 0.31 m from the pelvis origin and its arm reaches ~0.45 m to the
+palm, so no palm gets beyond ~0.76 m; 1.0 m leaves room for the waist and is still a cheap bound
+(the full feasibility check is the agent's). Positions and offsets in a palm frame
+(``left_palm``/``right_palm``) are only bounded by 2 x this (the workspace's span): where the palm
+will be when the contract starts is not known at validation."""
+MOTION_DURATION_MAX_S = 600.0
+"""Longest nominal time of one motion [s]: a line's ``duration_s``, a waypoint's ``time_s``, the
+time a speed-timed waypoint path or a circle (angle / rate) takes. Ten minutes is far above any
+task's (the longest, the writing's, is ~30 s) and bounds what a core's construction may cost."""
+TIME_MIN_S = 0.01
+"""Shortest ``duration_s`` / ``timeout_s`` of a contract and ``duration_s`` of a line [s]: five
+500 Hz ticks; anything shorter cannot be executed (``timeout_s: 5e-324`` was accepted)."""
+SPEED_MIN_M_S = 1e-3
+"""Slowest ``speed_m_s`` of a line or waypoint [m/s] (1 mm/s; 1e-300 crashed the compile, 1e-6
+asked for a 38 GiB table)."""

@@ -68,33 +68,38 @@ _TRAJECTORY = (TangentDirection, TangentNormalDirection)
 # ----------------------------------------------------------------------------- public API
 
 
-def decode_contract(data: Data) -> Contract:
+def decode_contract(data: Data, safety: Any = None) -> Contract:
     """Decode and fully validate a JSON contract; unit vectors and quaternions come back normalised.
 
     Raises ValidationError listing every (path, reason) in field order, e.g.
     ``("specs[0].channels", "must not be empty")``: type and bound problems and the cross-field
     rules together, the rules checked on every part whose own fields are well typed. At most
     MAX_ISSUES are listed, then a count.
+
+    ``safety``: the daemon's ``[safety]`` table (:class:`kpid.kernel.safety_params.SafetyParams`,
+    or anything with ``max_palm_speed_m_s`` and ``max_wrench_n``); when given, nominal speeds above
+    its palm-speed limit and translational force bounds beyond its wrench limit are rejected too
+    (the other acceptance limits of :mod:`kpid.wire.limits` apply always).
     """
-    return _decode(data, Contract, _contract_issues)
+    return _decode(data, Contract, _contract_issues_with(safety))
 
 
-def validate_contract(c: Contract | dict) -> list[FieldError]:
+def validate_contract(c: Contract | dict, safety: Any = None) -> list[FieldError]:
     """Every problem of ``c`` (types, bounds and rules) in field order; empty = valid. ``c`` is not
-    modified."""
-    return _validate(c, Contract, _contract_issues)
+    modified. ``safety``: as for :func:`decode_contract`."""
+    return _validate(c, Contract, _contract_issues_with(safety))
 
 
-def check_contract(c: Contract | dict) -> Contract:
+def check_contract(c: Contract | dict, safety: Any = None) -> Contract:
     """Validate ``c`` (a Contract built in Python, or a dict) and return a normalised copy.
 
-    Raises ValidationError with every problem.
+    Raises ValidationError with every problem. ``safety``: as for :func:`decode_contract`.
     """
     try:
         data = encode(c)
     except (TypeError, NotImplementedError) as e:
         raise ValidationError([(paths.ROOT, f"cannot be encoded: {e}")]) from None
-    return decode_contract(data)
+    return decode_contract(data, safety)
 
 
 def decode_reference(data: Data) -> Reference:
@@ -107,11 +112,12 @@ def validate_reference(r: Reference | dict) -> list[FieldError]:
     return _validate(r, Reference, _reference_issues)
 
 
-def accept_contract(data: Data) -> tuple[Contract | None, SubmitReply]:
+def accept_contract(data: Data, safety: Any = None) -> tuple[Contract | None, SubmitReply]:
     """What the submit queryable answers: the decoded contract and an accepting reply, or None and
-    a reply listing every problem (with the contract's id when it could be read)."""
+    a reply listing every problem (with the contract's id when it could be read). ``safety``: the
+    daemon's ``[safety]`` table, as for :func:`decode_contract`."""
     try:
-        c = decode_contract(data)
+        c = decode_contract(data, safety)
     except ValidationError as e:
         return None, SubmitReply(accepted=False, id=_best_effort_id(data), errors=field_errors(e.issues))
     return c, SubmitReply(accepted=True, id=c.id)
@@ -169,6 +175,16 @@ def _all_issues(raw: Any, typed: Any, type_: type, rules, normalise: bool) -> Is
 
 def _contract_issues(raw: Any, typed: Contract | None, normalise: bool = False) -> Issues:
     return _all_issues(raw, typed, Contract, _contract_rules_of, normalise)
+
+
+def _contract_issues_with(safety: Any):
+    if safety is None:
+        return _contract_issues
+
+    def issues(raw: Any, typed: Contract | None, normalise: bool = False) -> Issues:
+        return _all_issues(raw, typed, Contract, lambda c, n: contract_rules(c, normalise=n, safety=safety), normalise)
+
+    return issues
 
 
 def _reference_issues(raw: Any, typed: Reference | None, normalise: bool = False) -> Issues:
@@ -342,6 +358,7 @@ def _rules(
     duration_s: Any,
     timeout_s: Any,
     normalise: bool,
+    safety: Any = None,
 ) -> Issues:
     out: Issues = []
     _version(version, out)
@@ -353,14 +370,144 @@ def _rules(
             _motion_rules(motion, f"motions.{hand}", normalise, out)
     if ok(duration_s) and ok(timeout_s) and duration_s is not None and timeout_s is not None and timeout_s < duration_s:
         out.append(("timeout_s", f"must be >= duration_s ({duration_s:g} s), got {timeout_s:g} s"))
+    for name, v in (("duration_s", duration_s), ("timeout_s", timeout_s)):
+        if ok(v) and v is not None and v < L.TIME_MIN_S:
+            out.append((name, f"must be >= {L.TIME_MIN_S:g} s (five 500 Hz ticks), got {v:g} s"))
     names: dict[str, int] = {}
     for i, s in enumerate(specs if isinstance(specs, list) else ()):
         if ok(s):
             _spec_rules(s, i, motions.get(s.hand, BROKEN) if ok(s.hand) else BROKEN, normalise, names, out)
+    for hand in HAND_NAMES:
+        motion = motions[hand]
+        if motion is not None and ok(motion):
+            _physical_rules(motion, f"motions.{hand}", safety, out)
+    if safety is not None:
+        for i, s in enumerate(specs if isinstance(specs, list) else ()):
+            if ok(s) and ok(s.space) and s.space == "translational" and ok(s.force_range):
+                for j, b in enumerate(s.force_range):
+                    if ok(b) and b is not None and abs(b) > safety.max_wrench_n:
+                        out.append((f"specs[{i}].force_range[{j}]",
+                                    f"|bound| must be <= the safety wrench limit {safety.max_wrench_n:g} N "
+                                    f"([safety] max_wrench_n: the robot faults above it), got {b:g} N"))
     return out
 
 
-def contract_rules(c: Contract, normalise: bool = False) -> Issues:
+# ----------------------------------------------------------------------------- acceptance limits
+#
+# What the robot cannot or must not do (issue 15 §2; the values and their reasons are in
+# kpid.wire.limits). Positions in a palm frame are relative to where the palm will be, unknown
+# here: they get only the workspace-span bound.
+
+_BODY_FRAMES = ("pelvis", "world", "torso")
+
+
+def _norm3(v: Any) -> float | None:
+    return math.sqrt(math.fsum(x * x for x in v)) if finite_numbers(v, 3) else None
+
+
+def _reach(frame: Any, v: Any, path: str, out: Issues, what: str = "position") -> None:
+    n = _norm3(v) if ok(v) and v is not None else None
+    if n is None or not ok(frame):
+        return
+    if frame in _BODY_FRAMES and n > L.REACH_RADIUS_M:
+        out.append((path, f"{what} is {n:.3g} m from the pelvis origin, beyond the arm's reach "
+                          f"({L.REACH_RADIUS_M:g} m in the {frame} frame)"))
+    elif frame not in _BODY_FRAMES and n > 2 * L.REACH_RADIUS_M:
+        out.append((path, f"{what} is {n:.3g} m from the palm, more than the arms' workspace spans "
+                          f"({2 * L.REACH_RADIUS_M:g} m)"))
+
+
+def _speed(v: Any, path: str, safety: Any, out: Issues, what: str = "speed_m_s") -> None:
+    if not ok(v) or v is None:
+        return
+    if v < L.SPEED_MIN_M_S:
+        out.append((path, f"{what} must be >= {L.SPEED_MIN_M_S:g} m/s, got {v:g} m/s"))
+    elif safety is not None and v > safety.max_palm_speed_m_s:
+        out.append((path, f"{what} {v:.3g} m/s is above the safety palm-speed limit "
+                          f"{safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+
+
+def _motion_time(v: Any, path: str, out: Issues, what: str) -> None:
+    if ok(v) and v is not None and v > L.MOTION_DURATION_MAX_S:
+        out.append((path, f"{what} must be <= {L.MOTION_DURATION_MAX_S:g} s (longest accepted motion), got {v:g} s"))
+
+
+def _physical_rules(m: Any, path: str, safety: Any, out: Issues) -> None:
+    frame = getattr(m, "frame", None)
+    if isinstance(m, HoldMotion):
+        _reach(frame, m.target_pos_m, paths.join(path, "target_pos_m"), out, "target")
+    elif isinstance(m, LineMotion):
+        _reach(frame, m.target_pos_m, paths.join(path, "target_pos_m"), out, "target")
+        _reach("left_palm", m.offset_m, paths.join(path, "offset_m"), out, "offset")
+        _speed(m.speed_m_s, paths.join(path, "speed_m_s"), safety, out)
+        d = m.duration_s
+        if ok(d) and d is not None:
+            if d < L.TIME_MIN_S:
+                out.append((paths.join(path, "duration_s"), f"must be >= {L.TIME_MIN_S:g} s, got {d:g} s"))
+            _motion_time(d, paths.join(path, "duration_s"), out, "duration_s")
+            off = _norm3(m.offset_m) if ok(m.offset_m) and m.offset_m is not None else None
+            if off is not None and safety is not None and d > 0 and off / d > safety.max_palm_speed_m_s:
+                out.append((paths.join(path, "duration_s"),
+                            f"the offset's {off:.3g} m in {d:g} s is {off / d:.3g} m/s on average, above the safety "
+                            f"palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+    elif isinstance(m, CircleMotion):
+        c = _norm3(m.centre_m) if ok(m.centre_m) else None
+        r = m.radius_m if ok(m.radius_m) else None
+        if ok(frame) and frame in _BODY_FRAMES and c is not None:
+            if c > L.REACH_RADIUS_M:
+                _reach(frame, m.centre_m, paths.join(path, "centre_m"), out, "centre")
+            elif r is not None and c + r > L.REACH_RADIUS_M:
+                out.append((paths.join(path, "radius_m"),
+                            f"the circle reaches {c + r:.3g} m from the pelvis origin (centre {c:.3g} m + radius "
+                            f"{r:g} m), beyond the arm's reach ({L.REACH_RADIUS_M:g} m)"))
+        elif ok(frame) and c is not None:
+            _reach(frame, m.centre_m, paths.join(path, "centre_m"), out, "centre")
+        rate = m.rate_rad_s if ok(m.rate_rad_s) else None
+        if rate is not None and r is not None and safety is not None and r * rate > safety.max_palm_speed_m_s:
+            out.append((paths.join(path, "rate_rad_s"),
+                        f"radius {r:g} m at {rate:g} rad/s is {r * rate:.3g} m/s, above the safety palm-speed limit "
+                        f"{safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+        ang = m.angle_rad if ok(m.angle_rad) and m.angle_rad is not None else (
+            2 * math.pi * m.revolutions if ok(m.revolutions) and m.revolutions is not None else None)
+        if rate is not None and ang is not None and rate > 0 and ang / rate > L.MOTION_DURATION_MAX_S:
+            out.append((paths.join(path, "rate_rad_s"),
+                        f"the circle would take {ang / rate:.4g} s ({ang:.4g} rad at {rate:g} rad/s), more than the "
+                        f"longest accepted motion ({L.MOTION_DURATION_MAX_S:g} s)"))
+    elif isinstance(m, WaypointsMotion) and isinstance(m.waypoints, list):
+        _waypoint_limits(m, paths.join(path, "waypoints"), frame, safety, out)
+
+
+def _waypoint_limits(m: WaypointsMotion, path: str, frame: Any, safety: Any, out: Issues) -> None:
+    total, prev_p, prev_t = 0.0, None, None
+    for i, w in enumerate(m.waypoints):
+        if not ok(w):
+            prev_p = prev_t = None
+            continue
+        wp = paths.index(path, i)
+        _reach(frame, w.pos_m, paths.join(wp, "pos_m"), out)
+        p = w.pos_m if ok(w.pos_m) and finite_numbers(w.pos_m, 3) else None
+        _speed(w.speed_m_s, paths.join(wp, "speed_m_s"), safety, out)
+        _motion_time(w.time_s, paths.join(wp, "time_s"), out, "time_s")
+        t = w.time_s if ok(w.time_s) else None
+        if p is not None and prev_p is not None:
+            dist = math.dist(p, prev_p)
+            if t is not None and prev_t is not None and t > prev_t and safety is not None \
+                    and dist / (t - prev_t) > safety.max_palm_speed_m_s:
+                out.append((paths.join(wp, "time_s"),
+                            f"{dist:.3g} m from the previous waypoint in {t - prev_t:.3g} s is {dist / (t - prev_t):.3g} m/s, "
+                            f"above the safety palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+            v = w.speed_m_s if ok(w.speed_m_s) else None
+            if v is not None and v >= L.SPEED_MIN_M_S:
+                total += dist / v
+                if total > L.MOTION_DURATION_MAX_S:
+                    out.append((paths.join(wp, "speed_m_s"),
+                                f"the path would take at least {total:.4g} s to here, more than the longest accepted "
+                                f"motion ({L.MOTION_DURATION_MAX_S:g} s)"))
+                    total = -math.inf  # report once
+        prev_p, prev_t = p, t
+
+
+def contract_rules(c: Contract, normalise: bool = False, safety: Any = None) -> Issues:
     """(path, reason) for every rule ``c`` breaks. ``c`` is a decoded Contract, or one rebuilt by
     :func:`kpid.wire.partial.partial` (its ill-typed fields are BROKEN and skipped).
 
@@ -368,7 +515,7 @@ def contract_rules(c: Contract, normalise: bool = False) -> Issues:
     """
     m = c.motions
     motions = {"left": m.left, "right": m.right} if ok(m) else {h: BROKEN for h in HAND_NAMES}
-    return _rules(c.version, motions, c.specs, c.duration_s, c.timeout_s, normalise)
+    return _rules(c.version, motions, c.specs, c.duration_s, c.timeout_s, normalise, safety)
 
 
 def partial_contract_rules(raw: Any) -> Issues:
@@ -386,4 +533,5 @@ def reference_rules(r: Reference, normalise: bool = False) -> Issues:
     out: Issues = []
     _version(r.version, out)
     _unit(r, "quat_wxyz", "quat_wxyz", "quaternion", normalise, out)
+    _reach(getattr(r, "frame", None), r.pos_m, "pos_m", out, "target")
     return out
