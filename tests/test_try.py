@@ -23,6 +23,11 @@ FAST_LINE = {"id": "too-fast", "specs": [],
              "motions": {"right": {"type": "line", "offset_m": [0.25, 0.0, 0.0], "duration_s": 0.2, "frame": "pelvis"}}}
 #: The palm-speed limit of the fault tests [m/s]: below what FAST_LINE reaches, far above a hold's.
 LOW_PALM_LIMIT = 0.25
+#: The line of the low-limit fault tests: its average speed (0.25 m/s) is within LOW_PALM_LIMIT, so
+#: acceptance (issue 15 §2: a nominal speed above [safety] max_palm_speed_m_s is rejected) lets it
+#: through, but its minimum-jerk peak (1.875x, 0.47 m/s) is not: the palm-speed fault still fires.
+LIMIT_LINE = {"id": "too-fast", "specs": [],
+              "motions": {"right": {"type": "line", "offset_m": [0.25, 0.0, 0.0], "duration_s": 1.0, "frame": "pelvis"}}}
 
 
 def config_with_palm_limit(d: Path, limit: float) -> Path:
@@ -92,7 +97,9 @@ def test_a_line_too_fast_for_the_palm_limit_faults_in_try_exactly_as_in_the_daem
 
     cfg_path = config_with_palm_limit(tmp_path, LOW_PALM_LIMIT)
     cfg = load_config(cfg_path)
-    rep = try_contract(cfg, json.dumps(FAST_LINE).encode())
+    rejected = try_contract(cfg, json.dumps(FAST_LINE).encode())  # 1.25 m/s nominal: rejected at once
+    assert not rejected.accepted and rejected.errors[0]["path"] == "motions.right.duration_s", rejected.to_dict()
+    rep = try_contract(cfg, json.dumps(LIMIT_LINE).encode())
     assert rep.applied and rep.outcome == "fault", rep.to_dict()
     (f,) = rep.faults
     assert f["code"] == "palm speed limit" and f["reason"].startswith("right palm speed")
@@ -105,7 +112,7 @@ def test_a_line_too_fast_for_the_palm_limit_faults_in_try_exactly_as_in_the_daem
         rig.tick(20)
         assert rig.imp.mode == "hold"
         rig.events()
-        _contract(rig, FAST_LINE, 1)
+        _contract(rig, LIMIT_LINE, 1)
         for _ in range(500):
             rig.tick(1)
             if rig.imp.mode == "fault":
