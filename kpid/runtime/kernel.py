@@ -206,6 +206,12 @@ class ArmKernel:
                 palms[h] = (ref.target.pos.copy(), ref.target.rot.copy())
             else:
                 palms[h] = (kin[h].pos.copy(), kin[h].rot.copy())
+        # Compiled here, inside the control tick (issue 15 §1): bounded, not removed. The validation
+        # limits (kpid.wire.limits) and the waypoints grid cap keep it to a few ms (tools/bench_compile.py).
+        # To take it off the loop: the cores depend on the start pose only through `palms`, so the
+        # gateway (or a worker) could compile from the last published palm pose, ship the cores'
+        # ready tables through the contract slot, and _apply would re-anchor them to the current
+        # reference (a small replace() blend covers the difference) — not done yet.
         plan = compile_contract(contract, palms, self.frames(), t)
         for h in HANDS:
             gen = self.refgen[h]
