@@ -185,18 +185,26 @@ def _clamped_spline(t: np.ndarray, P: np.ndarray) -> np.ndarray:
     delta = (P[1:] - P[:-1]) / h[:, None]
     V = np.zeros_like(P)
     if n >= 2:
+        # tridiagonal and strictly diagonally dominant (2(h_{i-1} + h_i) > h_i + h_{i-1}): the Thomas
+        # algorithm, O(n) and stable without pivoting. (A dense np.linalg.solve of the 255 x 255 system
+        # of 256 waypoints took 137 ms on a busy machine: issue 15 §1.)
         m = n - 1
-        A = np.zeros((m, m))
-        rhs = np.zeros((m, 3))
-        for k in range(m):
-            i = k + 1
-            A[k, k] = 2.0 * (h[i - 1] + h[i])
-            if k > 0:
-                A[k, k - 1] = h[i]
-            if k < m - 1:
-                A[k, k + 1] = h[i - 1]
-            rhs[k] = 3.0 * (h[i] * delta[i - 1] + h[i - 1] * delta[i])
-        V[1:n] = np.linalg.solve(A, rhs)
+        hl, hr = h[:-1].tolist(), h[1:].tolist()  # h[i-1], h[i] for i = 1..n-1
+        rhs = 3.0 * (h[1:, None] * delta[:-1] + h[:-1, None] * delta[1:])  # (m, 3)
+        cp = [0.0] * m
+        dp = np.empty((m, 3))
+        b0 = 2.0 * (hl[0] + hr[0])
+        cp[0] = hl[0] / b0 if m > 1 else 0.0
+        dp[0] = rhs[0] / b0
+        for k in range(1, m):
+            a_k = hr[k]  # sub-diagonal A[k, k-1] = h[i]
+            den = 2.0 * (hl[k] + hr[k]) - a_k * cp[k - 1]
+            cp[k] = hl[k] / den if k < m - 1 else 0.0  # super-diagonal A[k, k+1] = h[i-1]
+            dp[k] = (rhs[k] - a_k * dp[k - 1]) / den
+        x = dp
+        for k in range(m - 2, -1, -1):
+            x[k] = dp[k] - cp[k] * x[k + 1]
+        V[1:n] = x
     coef = np.empty((n, 4, 3))
     for i in range(n):
         p0, p1 = P[i], P[i + 1]
