@@ -49,12 +49,12 @@ def test_waypoints_grid_matches_sample():
 
 # -- §2: acceptance limits ---------------------------------------------------------------------------
 
-import pytest  # noqa: E402
+import pytest
 
-from kpid.config import load_config  # noqa: E402
-from kpid.wire import accept_contract, check_contract, encode, validate_contract  # noqa: E402
-from kpid.wire import limits as L  # noqa: E402
-from kpid.wire.validate import validate_reference  # noqa: E402
+from kpid.config import load_config
+from kpid.wire import accept_contract, check_contract, encode, validate_contract
+from kpid.wire import limits as L
+from kpid.wire.validate import validate_reference
 
 SAFETY = load_config().safety
 

@@ -387,8 +387,8 @@ def _rules(
                 for j, b in enumerate(s.force_range):
                     if ok(b) and b is not None and abs(b) > safety.max_wrench_n:
                         out.append((f"specs[{i}].force_range[{j}]",
-                                    f"|bound| must be <= the safety wrench limit {safety.max_wrench_n:g} N "
-                                    f"([safety] max_wrench_n: the robot faults above it), got {b:g} N"))
+                                    (f"|bound| must be <= the safety wrench limit {safety.max_wrench_n:g} N "
+                                    f"([safety] max_wrench_n: the robot faults above it), got {b:g} N")))
     return out
 
 
@@ -410,11 +410,11 @@ def _reach(frame: Any, v: Any, path: str, out: Issues, what: str = "position") -
     if n is None or not ok(frame):
         return
     if frame in _BODY_FRAMES and n > L.REACH_RADIUS_M:
-        out.append((path, f"{what} is {n:.3g} m from the pelvis origin, beyond the arm's reach "
-                          f"({L.REACH_RADIUS_M:g} m in the {frame} frame)"))
+        out.append((path, (f"{what} is {n:.3g} m from the pelvis origin, beyond the arm's reach "
+                          f"({L.REACH_RADIUS_M:g} m in the {frame} frame)")))
     elif frame not in _BODY_FRAMES and n > 2 * L.REACH_RADIUS_M:
-        out.append((path, f"{what} is {n:.3g} m from the palm, more than the arms' workspace spans "
-                          f"({2 * L.REACH_RADIUS_M:g} m)"))
+        out.append((path, (f"{what} is {n:.3g} m from the palm, more than the arms' workspace spans "
+                          f"({2 * L.REACH_RADIUS_M:g} m)")))
 
 
 def _speed(v: Any, path: str, safety: Any, out: Issues, what: str = "speed_m_s") -> None:
@@ -423,8 +423,8 @@ def _speed(v: Any, path: str, safety: Any, out: Issues, what: str = "speed_m_s")
     if v < L.SPEED_MIN_M_S:
         out.append((path, f"{what} must be >= {L.SPEED_MIN_M_S:g} m/s, got {v:g} m/s"))
     elif safety is not None and v > safety.max_palm_speed_m_s:
-        out.append((path, f"{what} {v:.3g} m/s is above the safety palm-speed limit "
-                          f"{safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+        out.append((path, (f"{what} {v:.3g} m/s is above the safety palm-speed limit "
+                          f"{safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
 
 
 def _motion_time(v: Any, path: str, out: Issues, what: str) -> None:
@@ -448,8 +448,8 @@ def _physical_rules(m: Any, path: str, safety: Any, out: Issues) -> None:
             off = _norm3(m.offset_m) if ok(m.offset_m) and m.offset_m is not None else None
             if off is not None and safety is not None and d > 0 and off / d > safety.max_palm_speed_m_s:
                 out.append((paths.join(path, "duration_s"),
-                            f"the offset's {off:.3g} m in {d:g} s is {off / d:.3g} m/s on average, above the safety "
-                            f"palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+                            (f"the offset's {off:.3g} m in {d:g} s is {off / d:.3g} m/s on average, above the safety "
+                            f"palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
     elif isinstance(m, CircleMotion):
         c = _norm3(m.centre_m) if ok(m.centre_m) else None
         r = m.radius_m if ok(m.radius_m) else None
@@ -458,21 +458,21 @@ def _physical_rules(m: Any, path: str, safety: Any, out: Issues) -> None:
                 _reach(frame, m.centre_m, paths.join(path, "centre_m"), out, "centre")
             elif r is not None and c + r > L.REACH_RADIUS_M:
                 out.append((paths.join(path, "radius_m"),
-                            f"the circle reaches {c + r:.3g} m from the pelvis origin (centre {c:.3g} m + radius "
-                            f"{r:g} m), beyond the arm's reach ({L.REACH_RADIUS_M:g} m)"))
+                            (f"the circle reaches {c + r:.3g} m from the pelvis origin (centre {c:.3g} m + radius "
+                            f"{r:g} m), beyond the arm's reach ({L.REACH_RADIUS_M:g} m)")))
         elif ok(frame) and c is not None:
             _reach(frame, m.centre_m, paths.join(path, "centre_m"), out, "centre")
         rate = m.rate_rad_s if ok(m.rate_rad_s) else None
         if rate is not None and r is not None and safety is not None and r * rate > safety.max_palm_speed_m_s:
             out.append((paths.join(path, "rate_rad_s"),
-                        f"radius {r:g} m at {rate:g} rad/s is {r * rate:.3g} m/s, above the safety palm-speed limit "
-                        f"{safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+                        (f"radius {r:g} m at {rate:g} rad/s is {r * rate:.3g} m/s, above the safety palm-speed limit "
+                        f"{safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
         ang = m.angle_rad if ok(m.angle_rad) and m.angle_rad is not None else (
             2 * math.pi * m.revolutions if ok(m.revolutions) and m.revolutions is not None else None)
         if rate is not None and ang is not None and rate > 0 and ang / rate > L.MOTION_DURATION_MAX_S:
             out.append((paths.join(path, "rate_rad_s"),
-                        f"the circle would take {ang / rate:.4g} s ({ang:.4g} rad at {rate:g} rad/s), more than the "
-                        f"longest accepted motion ({L.MOTION_DURATION_MAX_S:g} s)"))
+                        (f"the circle would take {ang / rate:.4g} s ({ang:.4g} rad at {rate:g} rad/s), more than the "
+                        f"longest accepted motion ({L.MOTION_DURATION_MAX_S:g} s)")))
     elif isinstance(m, WaypointsMotion) and isinstance(m.waypoints, list):
         _waypoint_limits(m, paths.join(path, "waypoints"), frame, safety, out)
 
@@ -494,15 +494,15 @@ def _waypoint_limits(m: WaypointsMotion, path: str, frame: Any, safety: Any, out
             if t is not None and prev_t is not None and t > prev_t and safety is not None \
                     and dist / (t - prev_t) > safety.max_palm_speed_m_s:
                 out.append((paths.join(wp, "time_s"),
-                            f"{dist:.3g} m from the previous waypoint in {t - prev_t:.3g} s is {dist / (t - prev_t):.3g} m/s, "
-                            f"above the safety palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)"))
+                            (f"{dist:.3g} m from the previous waypoint in {t - prev_t:.3g} s is {dist / (t - prev_t):.3g} m/s, "
+                            f"above the safety palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
             v = w.speed_m_s if ok(w.speed_m_s) else None
             if v is not None and v >= L.SPEED_MIN_M_S:
                 total += dist / v
                 if total > L.MOTION_DURATION_MAX_S:
                     out.append((paths.join(wp, "speed_m_s"),
-                                f"the path would take at least {total:.4g} s to here, more than the longest accepted "
-                                f"motion ({L.MOTION_DURATION_MAX_S:g} s)"))
+                                (f"the path would take at least {total:.4g} s to here, more than the longest accepted "
+                                f"motion ({L.MOTION_DURATION_MAX_S:g} s)")))
                     total = -math.inf  # report once
         prev_p, prev_t = p, t
 
