@@ -30,6 +30,11 @@ from kpid.kernel.motion.base import (
 
 _TINY_SPEED = 1e-12  # [m per nominal s]
 _GRID_DS = 0.01  # phase step of the path grid direction_phase searches [nominal s]
+#: Most points of that grid, whatever the path's duration: a longer path gets a coarser grid
+#: (600 s, the longest accepted, is one point per 0.15 s, still >= 6 points in the 1 s search
+#: window). Bounds the core's construction (issue 15 §1: a 3600 s path built a 360,001-point grid
+#: in 3.6 s inside the control tick); evaluated vectorised, 4096 points cost ~1 ms.
+GRID_MAX_POINTS = 4096
 
 
 class WaypointsCore(MotionCore):
@@ -74,11 +79,22 @@ class WaypointsCore(MotionCore):
         )
         self._end = MotionSample(self.positions[-1], R[-1], _ZERO3, _ZERO3)
         # the path sampled on a fine phase grid, for direction_phase's nearest-point search
-        n = max(2, int(math.ceil(self.s_end / _GRID_DS)) + 1)
+        n = min(GRID_MAX_POINTS, max(2, int(math.ceil(self.s_end / _GRID_DS)) + 1))
         self._grid_s = readonly(np.linspace(0.0, self.s_end, n))
-        self._grid_p = readonly(np.array([self.sample(float(x)).pos for x in self._grid_s]))
+        self._grid_p = readonly(self._positions_at(self._grid_s))
         self.grid_s_list = self._grid_s.tolist()
         self._grid_pl = [tuple(p) for p in self._grid_p.tolist()]
+
+    def _positions_at(self, s: np.ndarray) -> np.ndarray:
+        """(n, 3) spline positions at the phases ``s`` (n,), in [0, s_end]: ``sample(s).pos`` for
+        all of them at once (cost linear in n, no Python loop)."""
+        T = np.asarray(self.times)
+        i = np.clip(np.searchsorted(T, s, side="right") - 1, 0, len(self._h) - 1)
+        tau = ((s - T[i]) / np.asarray(self._h)[i])[:, None]
+        c = self._coef[i]  # (n, 4, 3)
+        p = c[:, 0] + tau * (c[:, 1] + tau * (c[:, 2] + tau * c[:, 3]))
+        p[s >= self.s_end] = self.positions[-1]
+        return p
 
     def _segment(self, s: float) -> tuple[int, float]:
         i = bisect.bisect_right(self.times, s) - 1
@@ -169,18 +185,26 @@ def _clamped_spline(t: np.ndarray, P: np.ndarray) -> np.ndarray:
     delta = (P[1:] - P[:-1]) / h[:, None]
     V = np.zeros_like(P)
     if n >= 2:
+        # tridiagonal and strictly diagonally dominant (2(h_{i-1} + h_i) > h_i + h_{i-1}): the Thomas
+        # algorithm, O(n) and stable without pivoting. (A dense np.linalg.solve of the 255 x 255 system
+        # of 256 waypoints took 137 ms on a busy machine: issue 15 §1.)
         m = n - 1
-        A = np.zeros((m, m))
-        rhs = np.zeros((m, 3))
-        for k in range(m):
-            i = k + 1
-            A[k, k] = 2.0 * (h[i - 1] + h[i])
-            if k > 0:
-                A[k, k - 1] = h[i]
-            if k < m - 1:
-                A[k, k + 1] = h[i - 1]
-            rhs[k] = 3.0 * (h[i] * delta[i - 1] + h[i - 1] * delta[i])
-        V[1:n] = np.linalg.solve(A, rhs)
+        hl, hr = h[:-1].tolist(), h[1:].tolist()  # h[i-1], h[i] for i = 1..n-1
+        rhs = 3.0 * (h[1:, None] * delta[:-1] + h[:-1, None] * delta[1:])  # (m, 3)
+        cp = [0.0] * m
+        dp = np.empty((m, 3))
+        b0 = 2.0 * (hl[0] + hr[0])
+        cp[0] = hl[0] / b0 if m > 1 else 0.0
+        dp[0] = rhs[0] / b0
+        for k in range(1, m):
+            a_k = hr[k]  # sub-diagonal A[k, k-1] = h[i]
+            den = 2.0 * (hl[k] + hr[k]) - a_k * cp[k - 1]
+            cp[k] = hl[k] / den if k < m - 1 else 0.0  # super-diagonal A[k, k+1] = h[i-1]
+            dp[k] = (rhs[k] - a_k * dp[k - 1]) / den
+        x = dp
+        for k in range(m - 2, -1, -1):
+            x[k] = dp[k] - cp[k] * x[k + 1]
+        V[1:n] = x
     coef = np.empty((n, 4, 3))
     for i in range(n):
         p0, p1 = P[i], P[i + 1]
