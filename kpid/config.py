@@ -246,6 +246,13 @@ class Config(_Section):
     # Set by load_config: where the file was, so relative paths resolve.
     source: str = ""
 
+    def __post_init__(self):
+        super().__post_init__()
+        if self.motion.stream_max_speed_m_s >= self.safety.max_palm_speed_m_s:
+            raise ValueError("motion.stream_max_speed_m_s: must stay under [safety] max_palm_speed_m_s "
+                             f"({self.safety.max_palm_speed_m_s} m/s) so that a stream cannot drive the palm "
+                             f"into a speed fault, got {self.motion.stream_max_speed_m_s}")
+
     @property
     def base_dir(self) -> Path:
         return Path(self.source).parent if self.source else Path.cwd()

@@ -81,6 +81,8 @@ def _write(tmp_path: Path, text: str) -> Path:
         ("[adaptation]\nsolver = 'nosuchsolver'\n", UnknownSolverError, "adaptation.solver"),
         ("[model]\npath = 'does_not_exist.xml'\n", MissingFileError, "model.path"),
         ("[zenoh]\nconfig_file = 'nope.json5'\n", MissingFileError, "zenoh.config_file"),
+        # a stream may not drive the palm at the safety speed limit (1.5 m/s by default)
+        ("[motion]\nstream_max_speed_m_s = 2.0\n", ConfigError, "motion.stream_max_speed_m_s"),
     ],
 )
 def test_each_kind_of_mistake_names_file_key_and_reason(tmp_path, text, error, key):

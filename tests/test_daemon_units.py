@@ -254,6 +254,28 @@ def test_published_state_and_status_carry_the_arm_motor_temperatures(kernel_in_h
     assert next(ln for ln in format_status(st).splitlines() if ln.startswith("arm temp")).split()[-1] == "-"
 
 
+def test_status_carries_the_stream_counts():
+    """The impedance process's streamed-target counts (its imp_info ``streams``) reach the Status,
+    valid against its schema, and `kpid status` prints them."""
+    jsonschema = pytest.importorskip("jsonschema")
+    from kpid.commands.status import format_status
+    from kpid.config import load_config
+    from kpid.daemon.views import RateMeter, status
+    from kpid.wire import Status, decode, encode
+
+    cfg = load_config()
+    sh = type("Sh", (), {"timing": {n: np.zeros(L.timing.BLOCK_WORDS, dtype=np.int64) for n in L.TIMED}})()
+    counts = {"right": {"accepted": 10, "out_of_order": 2, "stale": 3, "future": 1, "limited": 4},
+              "left": {"accepted": 0, "out_of_order": 0, "stale": 0, "future": 0, "limited": 0}}
+    st = status(cfg, sh, "active", "teleop", RateMeter(), 0, "builtin:g1", None, {}, {}, None,
+                streams=counts, references_invalid=5)
+    d = json.loads(encode(st))
+    jsonschema.validate(d, json.loads((REPO / "schemas" / "status.schema.json").read_text()))
+    assert d["streams"]["right"] == counts["right"] and d["references_invalid"] == 5
+    line = next(ln for ln in format_status(decode(encode(st), Status)).splitlines() if ln.startswith("streams"))
+    assert "right 10 accepted, dropped 2 out of order / 3 stale / 1 future, 4 step-limited" in line and "5 invalid" in line
+
+
 def test_realtime_setup_reports_what_it_could_not_do():
     """Pinning to CPUs that do not exist is reported as a warning, not an error."""
     import msgspec

@@ -15,6 +15,7 @@ from kpid.kernel.motion import (
     StreamCore,
     WaypointsCore,
 )
+from kpid.kernel.motion.stream import ACCEPTED, FUTURE, OUT_OF_ORDER, STALE
 from kpid.kernel.so3 import exp_so3, rot_x, rot_y, rot_z, rotation_error
 
 R_A = rot_z(0.4) @ rot_x(-0.3)
@@ -269,26 +270,87 @@ def test_waypoints_reject_bad_times():
         WaypointsCore([0, 0, 0], np.eye(3), [])
 
 
-def test_stream_interpolates_and_extrapolates_at_most_one_interval():
-    """Stream: on the line through the latest two targets; extrapolation stops one interval past
-    the newest target (then holds with zero velocity); before any push it holds the initial pose."""
+def test_stream_moves_to_each_target_one_interval_behind_and_never_past_it():
+    """Stream: each accepted target starts a straight segment from the reference at that time,
+    lasting the interval since the previous target (or longer, by the speed bounds); the
+    reference stops at the newest target with zero velocity (no extrapolation); before any push
+    it holds the initial pose."""
     core = StreamCore(0.2, [0, 0, 0], np.eye(3), t0=10.0)
     assert core.s_end == math.inf and core.is_stream
     assert np.allclose(core.sample(0.05).pos, 0.0)
-    assert core.push(10.02, [0.01, 0, 0], rot_z(0.02))
-    assert core.push(10.04, [0.02, 0, 0], rot_z(0.04))
-    # phase = t − t0
-    smp = core.sample(0.03)  # t = 10.03, between the two targets
+    assert core.push(10.02, [0.01, 0, 0], rot_z(0.02)) == ACCEPTED  # first: 0.01 m at 1 m/s, 0.02 rad at 3 rad/s
+    assert np.allclose(core.sample(0.03).pos, [0.01, 0, 0])
+    assert core.push(10.04, [0.02, 0, 0], rot_z(0.04)) == ACCEPTED
+    # phase = t − t0; the segment from 10.04 to 10.06 (one 0.02 s interval)
+    smp = core.sample(0.05)
     assert np.allclose(smp.pos, [0.015, 0, 0])
     assert np.allclose(smp.rot, rot_z(0.03))
     assert np.allclose(smp.dpos_ds, [0.5, 0, 0]) and np.allclose(smp.omega_ds, [0, 0, 1.0])
-    assert np.allclose(core.sample(0.05).pos, [0.025, 0, 0])  # extrapolating
-    assert np.allclose(core.sample(0.06).pos, [0.03, 0, 0])  # bound: one interval
-    far = core.sample(0.5)
-    assert np.allclose(far.pos, [0.03, 0, 0]) and not far.dpos_ds.any()
-    assert np.allclose(core.tangent(0.05), [1, 0, 0]) and core.tangent(0.5) is None
-    assert not core.push(10.03, [1, 1, 1])  # older than the newest: ignored
-    assert np.allclose(core.sample(0.03).pos, [0.015, 0, 0])
+    assert np.allclose(core.tangent(0.05), [1, 0, 0])
+    for s in (0.06, 0.07, 0.5):  # at the target, still: not past it
+        far = core.sample(s)
+        assert np.allclose(far.pos, [0.02, 0, 0]) and not far.dpos_ds.any()
+    assert core.tangent(0.5) is None
+    assert core.push(10.03, [1, 1, 1]) == OUT_OF_ORDER  # older than the newest: dropped
+    assert np.allclose(core.sample(0.5).pos, [0.02, 0, 0])
+
+
+def test_stream_drops_an_older_seq_and_counts_it():
+    core = StreamCore(0.2, [0, 0, 0], np.eye(3), t0=0.0)
+    assert core.push(0.10, [0.01, 0, 0], now=0.10, seq=5) == ACCEPTED
+    assert core.push(0.12, [0.05, 0, 0], now=0.12, seq=4) == OUT_OF_ORDER  # newer time, older seq
+    assert core.push(0.12, [0.05, 0, 0], now=0.12, seq=5) == OUT_OF_ORDER  # the same seq again
+    assert core.n_dropped == {OUT_OF_ORDER: 2, STALE: 0, FUTURE: 0} and core.n_pushed == 1
+    assert np.allclose(core.sample(1.0).pos, [0.01, 0, 0])
+    assert core.push(0.14, [0.02, 0, 0], now=0.14, seq=6) == ACCEPTED
+
+
+def test_stream_drops_stale_and_future_targets():
+    """A target older than staleness_s on arrival (0.5 s, 2 s) or dated later than now +
+    future_s (10 s) is dropped and counted; the reference does not move."""
+    core = StreamCore(0.2, [0, 0, 0], np.eye(3), t0=0.0)
+    assert core.push(4.5, [0.05, 0, 0], now=5.0, seq=1) == STALE
+    assert core.push(3.0, [0.05, 0, 0], now=5.0, seq=2) == STALE
+    assert core.push(15.0, [0.05, 0, 0], now=5.0, seq=3) == FUTURE
+    assert core.n_dropped == {OUT_OF_ORDER: 0, STALE: 2, FUTURE: 1} and core.n_pushed == 0
+    assert np.allclose(core.sample(6.0).pos, 0.0)
+    assert core.push(5.01, [0.01, 0, 0], now=5.0, seq=4) == ACCEPTED  # within future_s (20 ms)
+    assert core.push(4.9, [0.01, 0, 0], now=5.05, seq=5) == OUT_OF_ORDER  # older than the newest
+
+
+def test_stream_step_gives_no_reference_beyond_the_target():
+    """A 5 cm step streamed at 50 Hz (the same target repeated): the reference rises to 5 cm at
+    no more than the speed bound and never goes past it (it used to extrapolate to 10 cm)."""
+    core = StreamCore(0.2, [0, 0, 0], np.eye(3), t0=0.0)
+    xs, t = [], 0.0
+    for k in range(50):
+        t = 0.02 * (k + 1)
+        assert core.push(t, [0.05, 0, 0], now=t, seq=k) == ACCEPTED
+        xs += [core.sample(t + dt).pos[0] for dt in np.linspace(0.0, 0.02, 9)]
+    assert max(xs) <= 0.05 + 1e-12 and xs[-1] == pytest.approx(0.05)
+    assert np.all(np.diff(xs) >= -1e-12)
+    speeds = np.diff(xs) / (0.02 / 8)
+    assert speeds.max() <= core.max_speed_m_s + 1e-9
+
+
+def test_stream_far_target_moves_the_reference_at_most_the_bounded_step_and_speed():
+    """A target 5 m away moves the reference at most max_step_m toward it, at most
+    max_speed_m_s; a stream of such targets walks it no faster than the speed bound."""
+    core = StreamCore(0.2, [0, 0, 0], np.eye(3), t0=0.0, max_step_m=0.1, max_speed_m_s=1.0)
+    assert core.push(0.02, [5.0, 0, 0], now=0.02, seq=1) == ACCEPTED and core.n_limited == 1
+    half = core.sample(0.07)  # 0.05 s into a 0.1 s segment
+    assert np.allclose(half.pos, [0.05, 0, 0]) and np.allclose(half.dpos_ds, [1.0, 0, 0])
+    assert np.allclose(core.sample(10.0).pos, [0.1, 0, 0])
+    core = StreamCore(0.2, [0, 0, 0], np.eye(3), t0=0.0, max_step_m=0.1, max_speed_m_s=1.0)
+    prev, t = 0.0, 0.0
+    for k in range(100):
+        t = 0.02 * (k + 1)
+        core.push(t, [5.0, 0, 0], now=t, seq=k)
+        for dt in (0.005, 0.01, 0.015, 0.02):
+            x = core.sample(t + dt).pos[0]
+            assert x - prev <= 1.0 * 0.005 + 1e-9
+            prev = x
+    assert prev <= 1.0 * (t + 0.02) + 1e-9 and prev < 5.0
 
 
 def test_stream_reports_stale_after_staleness():

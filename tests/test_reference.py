@@ -222,11 +222,11 @@ def test_stream_core_through_generator_is_wall_clock_and_reports_stale():
     core.push(5.04, [0.02, 0, 0])
     out = gen.step(5.05, 0.0, np.array([1.0, 1.0, 1.0]))
     assert out.s == pytest.approx(0.05) and out.s_nom == pytest.approx(0.05)
-    assert np.allclose(out.target.pos, [0.025, 0, 0])
+    assert np.allclose(out.target.pos, [0.015, 0, 0])  # one interval behind the stream
     assert np.allclose(out.target.twist[:3], [0.5, 0, 0])
     assert not out.stale
     out = gen.step(5.3, 1.0, np.zeros(3))
-    assert out.stale and np.allclose(out.target.pos, [0.03, 0, 0]) and not out.target.twist.any()
+    assert out.stale and np.allclose(out.target.pos, [0.02, 0, 0]) and not out.target.twist.any()
     hms = gen.hand_motion_state(np.zeros(3), np.eye(3), np.zeros(6), np.zeros(6), 1.0)
     assert not hms.dr_drho_h.any()
 

@@ -152,6 +152,18 @@ class LoopStatus(_LoopStatusRequired, total=False):
     slack: Slack
 
 
+class StreamCounts(TypedDict, total=False):
+    """Streamed targets of one hand since the daemon started: accepted, dropped (``out_of_order``,
+    ``stale``, ``future``) and ``limited`` (accepted, but the reference moved only
+    ``[motion] stream_max_step_m`` toward it)."""
+
+    accepted: int
+    out_of_order: int
+    stale: int
+    future: int
+    limited: int
+
+
 class _StatusRequired(TypedDict):
     robot: str
     mode: Mode
@@ -163,7 +175,8 @@ class Status(_StatusRequired, total=False):
     """Answer of ``kpi/<robot>/status``; ``loops`` by loop name, ``backend_info`` = what the
     backend says of itself (strings, numbers, booleans or null, by name); ``hottest_motors`` the
     three hottest of all 29 motors, ``hottest_arm_motor`` the hottest arm motor (None when
-    unknown), ``motor_temp_warn_c`` the temperature of the ``warning`` event [°C]."""
+    unknown), ``motor_temp_warn_c`` the temperature of the ``warning`` event [°C]; ``streams`` the
+    streamed-target counts per hand, ``references_invalid`` the reference messages refused."""
 
     version: int
     contract_id: Optional[str]
@@ -174,6 +187,8 @@ class Status(_StatusRequired, total=False):
     backend_info: dict[str, Union[str, int, float, bool, None]]
     hottest_motors: list[MotorTemperature]
     hottest_arm_motor: Optional[MotorTemperature]
+    streams: dict[str, StreamCounts]
+    references_invalid: int
     motor_temp_warn_c: Optional[float]
 
 

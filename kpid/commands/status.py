@@ -98,6 +98,15 @@ def _temperatures(st) -> str:
     return txt
 
 
+def _streams(st) -> str:
+    """Streamed targets per hand: accepted, dropped (out of order, stale, future), step-limited."""
+    parts = [f"{h} {c.accepted} accepted, dropped {c.out_of_order} out of order / {c.stale} stale / "
+             f"{c.future} future, {c.limited} step-limited" for h, c in sorted(st.streams.items())]
+    if st.references_invalid:
+        parts.append(f"{st.references_invalid} invalid")
+    return "; ".join(parts)
+
+
 def format_status(st) -> str:
     """The Status as a readable table."""
     rows = [
@@ -109,6 +118,7 @@ def format_status(st) -> str:
         ("uptime", _uptime(st.uptime_s)),
         ("log file", st.log_file or "-"),
         ("arm temp", _temperatures(st)),
+        *([("streams", _streams(st))] if getattr(st, "streams", None) or getattr(st, "references_invalid", 0) else []),
         *g1_rows(st.backend_info or {}),
     ]
     lines = [f"{k:<10}{v}" for k, v in rows]

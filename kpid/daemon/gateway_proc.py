@@ -279,7 +279,8 @@ class GatewayChild(Child):
 
         sh = self.sh
         _, info = sh.imp_info.read_bytes()
-        cid = json.loads(info).get("contract_id") if info else None
+        imp = json.loads(info) if info else {}
+        cid = imp.get("contract_id")
         _, li = sh.loginfo.read_bytes()
         log_file = json.loads(li).get("file") if li else None
         _, bi = sh.backend_info.read_bytes()
@@ -292,7 +293,7 @@ class GatewayChild(Child):
             rec = self._status_lowstate = L.LOWSTATE.record()
         temps = rec["temperature_c"] if sh.lowstate.slot.read_record(rec) > 0 else None
         st = status(self.cfg, sh, self.mode(), cid, self.rates, self.started_ns, self.spec.model_label, log_file, self.vers,
-                    binfo, temps)
+                    binfo, temps, streams=imp.get("streams"), references_invalid=self.refs_dropped)
         q.reply(self.keys.status, encode(st))
 
     def _q_mode(self, q) -> None:

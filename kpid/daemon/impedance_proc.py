@@ -28,6 +28,7 @@ restarted impedance process inherits the supervisor's fault state.
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 
@@ -105,6 +106,10 @@ class ImpedanceChild(Child):
         self._ref_tail_id = None
         self._ref_tail = np.zeros(0, dtype=np.uint8)
         self.ref_seen = {h: 0 for h in HANDS}
+        #: streamed targets per hand since start: accepted, dropped (out_of_order, stale, future), step-limited
+        self.stream_stats = {h: dict.fromkeys(("accepted", "out_of_order", "stale", "future", "limited"), 0) for h in HANDS}
+        self._stream_dirty = False
+        self._stream_info_ns = 0
         self._write_info()
         self.auto_enable = bool(ctl.get_int("auto_enable"))
 
@@ -273,9 +278,20 @@ class ImpedanceChild(Child):
                 continue
             self.ref_seen[h] = cnt
             sender = r.get_int("sender_t_ns")
-            arrival = r.get_int("arrival_ns")
-            t_ns = sender if 0 < now - sender < 1_000_000_000 and sender > 0 else arrival  # same clock only
-            k.push_stream(h, self.t_kernel(t_ns), L.FRAME_NAME.get(r.get_int("frame"), "pelvis"), r["pos"], r["quat"])
+            # t_ns is the sender's reading of this host's monotonic clock (0: unknown -> arrival time);
+            # the stream core drops it when older than the motion's staleness or dated in the future
+            t_ns = sender if sender > 0 else r.get_int("arrival_ns")
+            core = k.refgen[h].core
+            limited = core.n_limited
+            got = k.push_stream(h, self.t_kernel(t_ns), L.FRAME_NAME.get(r.get_int("frame"), "pelvis"), r["pos"], r["quat"],
+                                now=t, seq=r.get_int("seq"))
+            st = self.stream_stats[h]
+            if got in st:
+                st[got] += 1
+            st["limited"] += core.n_limited - limited
+            self._stream_dirty = True
+        if self._stream_dirty and now - self._stream_info_ns >= 100_000_000:  # status counters, at most 10 Hz
+            self._write_info()
 
     # -- ctl: supervisor faults, mode commands, shutdown --------------------------------------
     def _on_ctl(self, now: int) -> None:
@@ -355,7 +371,10 @@ class ImpedanceChild(Child):
             "mode": self.mode, "mode_seq": self.guard.machine.mode_seq, "fault_reason": self.fault_reason or None,
             "contract_id": self.contract_id, "applied_seq": self.applied_seq, "mode_cmd_seq": self.cmd_seen,
             "mode_cmd_ok": self.cmd_ok, "mode_cmd_reason": self.cmd_reason, "faults": getattr(self, "faults", 0),
+            "streams": getattr(self, "stream_stats", None),
         }).encode())
+        self._stream_dirty = False
+        self._stream_info_ns = time.monotonic_ns()
 
     def _write_cmd(self, now: int, damping: bool = False) -> int:
         """Write this tick's LowCmd (slot and log); returns the clock when the slot write was done

@@ -26,7 +26,10 @@ from kpid.wire import (
     SpecState,
     Status,
     StepCost,
+    StreamCounts,
 )
+
+_STREAM_KEYS = frozenset(StreamCounts.__struct_fields__)
 
 
 def _fin(x: float, default: float = 0.0) -> float:
@@ -195,8 +198,9 @@ def versions() -> dict[str, str]:
 
 def status(cfg, sh: L.Shared, mode: str, contract_id: str | None, rates: RateMeter, started_ns: int,
            model_label: str, log_file: str | None, vers: dict[str, str], backend_info: dict | None = None,
-           temperatures=None) -> Status:
-    """The Status; ``temperatures``: the 29 motor temperatures of the newest LowState [°C] (None: unknown)."""
+           temperatures=None, streams: dict | None = None, references_invalid: int = 0) -> Status:
+    """The Status; ``temperatures``: the 29 motor temperatures of the newest LowState [°C] (None: unknown);
+    ``streams``: the impedance process's streamed-target counts per hand (its ``imp_info``)."""
     target = {"backend": cfg.sim.link_hz if cfg.backend == "mujoco" else cfg.rates.impedance_hz, "impedance": cfg.rates.impedance_hz, "estimator": cfg.rates.estimator_hz,
               "adaptation": cfg.rates.adaptation_hz, "gateway": 100.0, "logger": DRAIN_HZ}
     loops = {n: loop_status(sh.timing[n], target[n], rates.rate.get(n, 0.0)) for n in L.TIMED}
@@ -204,4 +208,7 @@ def status(cfg, sh: L.Shared, mode: str, contract_id: str | None, rates: RateMet
                   loops=loops, log_file=log_file, versions=vers, uptime_s=(time.monotonic_ns() - started_ns) * 1e-9,
                   backend_info=dict(backend_info or {}), hottest_motors=hottest(temperatures, range(29), 3),
                   hottest_arm_motor=next(iter(hottest(temperatures, ARMS_IDX)), None),
-                  motor_temp_warn_c=float(cfg.safety.motor_temp_warn_c))
+                  motor_temp_warn_c=float(cfg.safety.motor_temp_warn_c),
+                  streams={h: StreamCounts(**{k: int(v) for k, v in c.items() if k in _STREAM_KEYS})
+                           for h, c in (streams or {}).items() if isinstance(c, dict)},
+                  references_invalid=int(references_invalid))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from kpid.params import Fraction, Params, Positive
+from kpid.params import Fraction, NonNegative, Params, Positive
 
 __all__ = ["MotionParams"]
 
@@ -30,6 +30,19 @@ class MotionParams(Params):
       phase itself, and progress, are not clipped).
     - ``stream_staleness_s`` [s] > 0: a stream whose newest target is older is stale.
     - ``ramp_s`` [s] > 0: rate ramps of the circle core and the replace() blend duration.
+    - ``stream_max_step_m`` [m] > 0: a streamed target farther than this from the current
+      reference moves the reference only this far toward it. A teleop sender at 50 Hz moving a
+      hand at 1 m/s sends targets 2 cm apart; 0.10 m leaves room for a 20 Hz sender or a
+      dropped message, and a larger jump is a glitch or a sender that did not start from the
+      hand (a 5 m target moves the reference 10 cm, no more).
+    - ``stream_max_speed_m_s`` [m/s] > 0: the reference moves toward a new target no faster.
+      1.0 m/s is about a brisk human hand motion and stays under ``[safety]
+      max_palm_speed_m_s`` (1.5 m/s), leaving the palm room to catch up without tripping it.
+    - ``stream_max_rate_rad_s`` [rad/s] > 0: likewise for the palm's rotation (3 rad/s ≈
+      170°/s, well within the wrist joints' speed).
+    - ``stream_future_s`` [s] ≥ 0: a target whose ``t_ns`` is later than now by more than this is
+      dropped (``t_ns`` is the daemon host's monotonic clock; 20 ms allows for jitter).
+      A target older than its motion's ``staleness_s`` when it arrives is dropped as stale.
     """
 
     lead_max_m: Positive = 0.08
@@ -39,3 +52,7 @@ class MotionParams(Params):
     nominal_lead_max_s: Positive = 1.0
     stream_staleness_s: Positive = 0.2
     ramp_s: Positive = 0.5
+    stream_max_step_m: Positive = 0.10
+    stream_max_speed_m_s: Positive = 1.0
+    stream_max_rate_rad_s: Positive = 3.0
+    stream_future_s: NonNegative = 0.02

@@ -188,6 +188,9 @@ class ReferenceGenerator:
         if not isinstance(core, MotionCore):
             raise MotionCoreError("core: must be a MotionCore", core)
         t = float(t)
+        if core.is_stream:
+            p = self.params
+            core.configure(p.stream_max_step_m, p.stream_max_speed_m_s, p.stream_max_rate_rad_s, p.stream_future_s)
         self._core = core
         self._t_start = t
         self._t_last = t

@@ -164,17 +164,26 @@ class ArmKernel:
         self._pending = None
         self.hold_here(t)
 
-    def push_stream(self, hand: str, t: float, frame: str, pos, quat_wxyz) -> bool:
-        """A streamed palm target for ``hand`` at kernel time ``t`` [s], in ``frame`` (``pelvis``,
-        ``torso`` or ``world``; pelvis where the frame is not available). False when the hand's
-        motion is not a stream (the target is ignored)."""
+    def push_stream(self, hand: str, t: float, frame: str, pos, quat_wxyz, *, now: float | None = None,
+                    seq: int | None = None) -> str:
+        """A streamed palm target for ``hand`` sampled at kernel time ``t`` [s] and received at
+        ``now`` (default ``t``), in ``frame`` (``pelvis``, ``torso`` or ``world``; pelvis where the
+        frame is not available), with sequence number ``seq`` (None: not checked). Returns
+        ``"accepted"``, the reason the stream core dropped it (``"out_of_order"``, ``"stale"``,
+        ``"future"``), or ``"not_stream"`` when the hand's motion is not a stream (ignored)."""
         core = self.refgen[hand].core
         if core is None or not core.is_stream:
-            return False
+            return "not_stream"
         frames = self.frames()
         R, p = frames.get(frame, frames["pelvis"])
-        core.push(t, R @ np.asarray(pos, dtype=float) + p, R @ quat_wxyz_to_matrix(quat_wxyz))
-        return True
+        return core.push(t, R @ np.asarray(pos, dtype=float) + p, R @ quat_wxyz_to_matrix(quat_wxyz), now=now, seq=seq)
+
+    def stream_counts(self, hand: str) -> dict[str, int] | None:
+        """The hand's stream core counters (accepted, dropped per reason, step-limited), or None."""
+        core = self.refgen[hand].core
+        if core is None or not core.is_stream:
+            return None
+        return {"accepted": core.n_pushed, **core.n_dropped, "limited": core.n_limited}
 
     def is_stream(self, hand: str) -> bool:
         """The hand's motion is a stream (targets pushed by :meth:`push_stream`)."""

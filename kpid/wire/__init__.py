@@ -37,7 +37,7 @@ from kpid.wire.reference import Reference
 from kpid.wire.reply import FieldError, SubmitReply
 from kpid.wire.schema import generate_schemas
 from kpid.wire.state import AdaptationState, HandState, HandStates, InteractionState, MotorTemperature, SpecState
-from kpid.wire.status import LoopStatus, Slack, Status, StepCost
+from kpid.wire.status import LoopStatus, Slack, Status, StepCost, StreamCounts
 from kpid.wire.validate import (
     accept_contract,
     check_contract,
@@ -96,6 +96,7 @@ __all__ = [
     "Status",
     "StepCost",
     "Slack",
+    "StreamCounts",
     "StreamMotion",
     "SubmitReply",
     "TangentDirection",

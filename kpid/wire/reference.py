@@ -15,15 +15,21 @@ _ANG = Annotated[float, msgspec.Meta(ge=-L.ANG_VEL_MAX_RAD_S, le=L.ANG_VEL_MAX_R
 
 class Reference(Message, kw_only=True):
     """A palm target for one hand, streamed on `kpi/<robot>/reference/<hand>` while that hand runs a
-    `stream` motion. kpid tracks the newest target (by `seq`) and holds the last one when targets
-    stop arriving for longer than the motion's `staleness_s`."""
+    `stream` motion. kpid moves the hand's reference toward the newest target (by `seq`) at a bounded
+    step and speed (`[motion] stream_max_step_m`, `stream_max_speed_m_s`), never past it, and holds the
+    last one when targets stop arriving for longer than the motion's `staleness_s`. Dropped targets are
+    counted in the status (`streams`)."""
 
     hand: Annotated[Hand, msgspec.Meta(description="Hand this target is for; must match the key it is sent on.", examples=["right"])]
     t_ns: Annotated[
         int,
         msgspec.Meta(
             ge=0,
-            description="Sender's monotonic clock when the target was sampled [ns], or 0 if unknown (kpid then uses arrival time).",
+            description=(
+                "When the target was sampled [ns], on the daemon host's monotonic clock (a sender on another host "
+                "sends 0), or 0 if unknown (kpid then uses arrival time). A target older than the motion's "
+                "`staleness_s` on arrival, or dated later than now + `[motion] stream_future_s`, is dropped."
+            ),
             examples=[0],
         ),
     ] = 0
@@ -31,7 +37,10 @@ class Reference(Message, kw_only=True):
         int,
         msgspec.Meta(
             ge=0,
-            description="Sequence number, increasing by 1 per message of this hand; targets older than the newest seen are dropped.",
+            description=(
+                "Sequence number, increasing by 1 per message of this hand; a target whose seq is not newer than the "
+                "last accepted one's (within the running stream motion) is dropped."
+            ),
             examples=[1234],
         ),
     ]

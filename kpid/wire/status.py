@@ -52,6 +52,28 @@ class LoopStatus(WireStruct, kw_only=True):
     )
 
 
+class StreamCounts(WireStruct, kw_only=True):
+    """Streamed targets (`Reference` messages) of one hand that reached its `stream` motion, since
+    the daemon started."""
+
+    accepted: Annotated[int, msgspec.Meta(description="Targets the stream motion took.", examples=[1500])] = 0
+    out_of_order: Annotated[
+        int, msgspec.Meta(description="Dropped: `seq` not newer than the last accepted target's, or `t_ns` older than it.",
+                          examples=[0])
+    ] = 0
+    stale: Annotated[
+        int, msgspec.Meta(description="Dropped: `t_ns` older than the motion's `staleness_s` on arrival.", examples=[0])
+    ] = 0
+    future: Annotated[
+        int, msgspec.Meta(description="Dropped: `t_ns` later than the daemon's clock by more than `[motion] stream_future_s`.",
+                          examples=[0])
+    ] = 0
+    limited: Annotated[
+        int, msgspec.Meta(description="Accepted but farther than `[motion] stream_max_step_m` from the reference: the "
+                          "reference moved only that far toward it.", examples=[0])
+    ] = 0
+
+
 class Status(Message, kw_only=True):
     """What the daemon is and how it runs: mode, backend, model, loop timing, versions."""
 
@@ -104,6 +126,14 @@ class Status(Message, kw_only=True):
         MotorTemperature | None,
         msgspec.Meta(description="The hottest of the 14 arm motors, or null when no temperature is known."),
     ] = None
+    streams: Annotated[
+        dict[str, StreamCounts],
+        msgspec.Meta(description="Streamed targets per hand (`left`, `right`): accepted, dropped and step-limited counts."),
+    ] = msgspec.field(default_factory=dict)
+    references_invalid: Annotated[
+        int, msgspec.Meta(description="Reference messages refused before reaching a hand (undecodable, or `hand` not "
+                          "matching the key), since start.", examples=[0])
+    ] = 0
     motor_temp_warn_c: Annotated[
         float | None,
         msgspec.Meta(
