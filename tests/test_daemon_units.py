@@ -8,6 +8,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -433,3 +434,72 @@ def test_demo_params_go_from_the_supervisor_through_the_pickled_child_spec_into_
     drawn = get_task("winch").instance(3).params
     assert inst.params["handle_radius_m"] == drawn["handle_radius_m"] and inst.params["seed"] == 3
     assert be.mj_model.body("winch_load").mass[0] == pytest.approx(31.5)  # set up with the fixed mass
+
+
+def test_a_child_notices_its_supervisors_death_at_once():
+    """supervisor_gone(): false while the supervisor (here a stand-in process) lives, true within a
+    tick of its SIGKILL (its pidfd; the parent-pid check covers a re-parented child)."""
+    import signal
+
+    from kpid.daemon.proc import Child, ChildSpec
+
+    sup = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        c = Child.__new__(Child)
+        c.supervisor_died = False
+        c._watch_supervisor(ChildSpec("impedance", "none", None, metadata={"kpid_pid": str(sup.pid)}))
+        assert not c.supervisor_gone()
+        os.kill(sup.pid, signal.SIGKILL)
+        sup.wait(5)
+        t0 = time.monotonic()
+        while not c.supervisor_gone() and time.monotonic() - t0 < 1.0:
+            time.sleep(0.001)
+        assert c.supervisor_gone() and c.supervisor_died
+        assert time.monotonic() - t0 < 0.05
+    finally:
+        if sup.poll() is None:
+            sup.kill()
+            sup.wait(5)
+    c = Child.__new__(Child)
+    c.supervisor_died = False
+    c._watch_supervisor(ChildSpec("impedance", "none", None))  # no supervisor pid: the parent-pid check only
+    assert not c.supervisor_gone()
+    c._ppid0 = -1  # re-parented
+    assert c.supervisor_gone()
+
+
+def test_parent_death_signal_reaches_a_grandchild_when_its_parent_is_killed(tmp_path):
+    """set_parent_death_signal(SIGTERM) in a child of a process that is then SIGKILLed: the child
+    gets SIGTERM (it writes a marker file from its handler) within a few milliseconds."""
+    import signal
+
+    marker = tmp_path / "got_term"
+    child_code = (
+        "import signal, sys, time, pathlib\n"
+        f"sys.path.insert(0, {str(REPO)!r})\n"
+        "from kpid.daemon.entry import set_parent_death_signal\n"
+        f"m = pathlib.Path({str(marker)!r})\n"
+        "signal.signal(signal.SIGTERM, lambda *_: (m.write_text(str(time.monotonic())), sys.exit(0)))\n"
+        "assert set_parent_death_signal(signal.SIGTERM)\n"
+        "pathlib.Path(str(m) + '.ready').write_text('1')\n"
+        "time.sleep(30)\n"
+    )
+    parent_code = f"import subprocess, sys, time\nsubprocess.Popen([sys.executable, '-c', {child_code!r}])\ntime.sleep(60)\n"
+    parent = subprocess.Popen([sys.executable, "-c", parent_code])
+    try:
+        t_end = time.monotonic() + 20
+        while not Path(str(marker) + ".ready").exists():
+            assert time.monotonic() < t_end, "the child never started"
+            time.sleep(0.01)
+        t_kill = time.monotonic()
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(5)
+        while not marker.exists():
+            assert time.monotonic() - t_kill < 5, "no SIGTERM reached the child"
+            time.sleep(0.001)
+        time.sleep(0.05)
+        assert float(marker.read_text()) - t_kill < 0.5  # a few ms normally; generous for a loaded host
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait(5)

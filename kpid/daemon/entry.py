@@ -34,6 +34,18 @@ def set_process_name(name: str, title: str | None = None) -> None:
         pass
 
 
+def set_parent_death_signal(sig: int) -> bool:
+    """Ask the kernel for ``sig`` when this process's parent dies (prctl ``PR_SET_PDEATHSIG``,
+    Linux; the parent is the forkserver, which exits with the supervisor). Set after the
+    handler; if the parent died before, the loop's parent-pid check sees it. False where it failed."""
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl(1, ctypes.c_ulong(int(sig)), 0, 0, 0) == 0  # PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001 - not Linux: the per-tick checks remain
+        return False
+
+
 def child_main(spec: ChildSpec) -> None:
     """Entry point of every child process (the target given to multiprocessing)."""
     from kpid.daemon import children
@@ -48,6 +60,7 @@ def child_main(spec: ChildSpec) -> None:
     try:
         child = cls(spec)
         signal.signal(signal.SIGTERM, child._on_term)  # noqa: SLF001
+        set_parent_death_signal(signal.SIGTERM)
         prof = os.environ.get("KPID_PROFILE", "")
         if spec.name in prof.split(","):  # developer aid: KPID_PROFILE=impedance,backend
             import cProfile

@@ -124,7 +124,17 @@ class ImpedanceChild(Child):
 
         for now in self.loop(period, on_ctl=on_ctl):
             self.step(now)
+        if self.supervisor_died or self._term:
+            self.damp_on_exit(time.monotonic_ns())
         return 0
+
+    def damp_on_exit(self, now: int) -> None:
+        """Leaving without the supervisor's ordered shutdown (it died, or SIGTERM): the arms get the
+        damping command first, so nothing runs the contract unsupervised."""
+        g = self.guard
+        g.kernel.drop_pending()
+        g.damp(self.cmd, self.state if self.have_state else None)
+        self._write_cmd(now, damping=True)
 
     # -- compatibility views (tests, status) -------------------------------------------------
     @property

@@ -2,9 +2,10 @@
 
 A child is started by the supervisor (multiprocessing, ``forkserver`` start method) with a
 picklable :class:`ChildSpec`, loads the configuration itself, attaches the shared memory, and
-runs its loop until the supervisor's ``ctl.shutdown`` says stop, or the supervisor itself stops
-beating for :data:`SUPERVISOR_SILENT_S` (then the child stops on its own; the backend applies
-damping first). SIGINT is ignored (a terminal's Ctrl-C reaches the whole process group; the
+runs its loop until the supervisor's ``ctl.shutdown`` says stop, or the supervisor dies (seen
+within a tick: a pidfd of it, the parent pid, and ``PR_SET_PDEATHSIG`` SIGTERM when the
+forkserver parent goes with it) or stops beating for :data:`SUPERVISOR_SILENT_S` (then the child
+stops on its own; the impedance process writes damping before it exits, the G1 backend stops). SIGINT is ignored (a terminal's Ctrl-C reaches the whole process group; the
 supervisor handles it); SIGTERM to a child stops that child (and is a fault if it is a loop).
 """
 
@@ -65,12 +66,53 @@ class Child:
         self._term = False
         #: the monotonic clock [ns] (a test replaces it with its own)
         self.clock = time.monotonic_ns
+        self.supervisor_died = False
+        self._watch_supervisor(spec)
         self.beat[L.BEAT_PID] = __import__("os").getpid()
         self.beat[L.BEAT_STARTED_NS] = time.monotonic_ns()
         self.beat[L.BEAT_READY] = 0
 
     def _on_term(self, *_):
         self._term = True
+
+    def _watch_supervisor(self, spec: ChildSpec) -> None:
+        """Get ready to notice the supervisor's death at once (checked every tick by
+        :meth:`supervisor_gone`): a pidfd of the supervisor (Linux ≥ 5.3; readable once it has
+        exited, and immune to pid reuse) and, as a fallback, the parent pid now (a child's
+        parent is the forkserver, which exits with the supervisor: the child is then re-parented)."""
+        import os
+
+        self._ppid0 = os.getppid()
+        self._sup_poll = None
+        try:
+            pid = int((spec.metadata or {}).get("kpid_pid") or 0)
+        except (TypeError, ValueError):
+            pid = 0
+        if pid <= 0 or not hasattr(os, "pidfd_open"):
+            return
+        try:
+            import select
+
+            fd = os.pidfd_open(pid)
+            poll = select.poll()
+            poll.register(fd, select.POLLIN)
+            self._sup_fd, self._sup_poll = fd, poll
+        except OSError:  # gone already (then the parent check sees it), or no pidfd support
+            self._sup_poll = None
+
+    def supervisor_gone(self) -> bool:
+        """True once the supervisor process has exited (or this child was re-parented): a poll
+        of its pidfd and a getppid(), about 2 µs a tick."""
+        if self.supervisor_died:
+            return True
+        import os
+
+        dead = os.getppid() != self._ppid0
+        if not dead and self._sup_poll is not None:
+            dead = bool(self._sup_poll.poll(0))
+        if dead:
+            self.supervisor_died = True
+        return dead
 
     def realtime(self) -> None:
         """Apply [cpu] to this process; warnings go to the note slot (the supervisor prints them once)."""
@@ -98,7 +140,7 @@ class Child:
 
     def should_stop(self, now_ns: int, phase: int = L.STOP) -> bool:
         """True once the supervisor asked for ``phase`` (or later), or it stopped beating, or SIGTERM."""
-        if self._term or self.ctl.get_int("shutdown") >= phase:
+        if self._term or self.ctl.get_int("shutdown") >= phase or self.supervisor_gone():
             return True
         last = int(self.sup_beat[L.BEAT_NS])
         return last > 0 and now_ns - last > SUPERVISOR_SILENT_S * 1e9
@@ -154,6 +196,15 @@ class Child:
         raise NotImplementedError
 
     def close(self) -> None:
+        fd = getattr(self, "_sup_fd", None)
+        if fd is not None:
+            import os
+
+            self._sup_fd = self._sup_poll = None
+            try:
+                os.close(fd)
+            except OSError:
+                pass
         try:
             self.sh.close()
         except Exception:  # noqa: BLE001
