@@ -663,3 +663,50 @@ def test_non_default_loop_rates_run_at_their_rates_and_a_contract_completes(tmp_
         assert not [e for e in d.events[n0:] if e["kind"] == "fault"]
     finally:
         d.kill()
+
+
+def test_kill_9_of_the_supervisor_damps_and_stops_every_loop_at_once(tmp_path):
+    """``kill -9`` of the supervisor alone (issue 15 §6) while a contract is active: every loop
+    process sees it within a tick (pidfd / parent pid / PR_SET_PDEATHSIG) and exits, the impedance
+    process writing the damping command first. They used to run on unsupervised for the 2 s
+    heartbeat timeout (1.25-2.3 s measured)."""
+    from kpid.daemon import layout as L
+    from kpid.daemon.shm import Arena
+
+    d = Daemon(tmp_path, f"t{os.getpid() % 100000}k", "--no-log")
+    try:
+        d.connect()
+        d.ensure_hold()
+        n0 = len(d.events)
+        r = d.get("contract/submit", (EXAMPLES / "teleop_contract.json").read_bytes())
+        assert r["accepted"], r
+        d.wait_event("applied", n0)
+        assert d.get("status")["mode"] == "active"
+        pids = {role: d.child_pid(role) for role in ("impedance", "backend", "estimator", "adaptation")}
+        arena = Arena.attach(f"kpid-{d.robot}-{d.proc.pid}", L.regions())
+        t_kill = time.monotonic()
+        os.kill(d.proc.pid, signal.SIGKILL)
+
+        def alive(pid: int) -> bool:
+            try:
+                return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+            except OSError:
+                return False
+
+        gone = {}
+        while len(gone) < len(pids) and time.monotonic() - t_kill < 5.0:
+            for role, pid in pids.items():
+                if role not in gone and not alive(pid):
+                    gone[role] = time.monotonic() - t_kill
+            time.sleep(0.001)
+        d.proc.wait(10)
+        assert set(gone) == set(pids), (gone, d.output())
+        # a few ms when the host is quiet; the bound leaves room for a loaded 2-core machine
+        print("exit after kill -9 of the supervisor [s]:", gone)
+        assert max(gone.values()) < 0.5, gone
+        sh = L.Shared(arena)
+        sh.lowcmd.read()
+        assert sh.lowcmd.local.get_int("damping") == 1, "the last LowCmd is not the damping command"
+        arena.close()
+    finally:
+        d.kill()
