@@ -200,7 +200,9 @@ class KpidClient:
         ``pos_m`` (x, y, z) [m] and ``quat_wxyz`` (unit, palm -> frame) in ``frame`` (``pelvis``,
         ``torso`` or ``world``); ``twist`` optional (vx, vy, vz [m/s], wx, wy, wz [rad/s]).
         ``seq`` defaults to this client's per-hand counter (+1 per call); ``t_ns`` to
-        ``time.monotonic_ns()``. References get no reply, so obvious mistakes (wrong lengths,
+        ``time.monotonic_ns()``, which the daemon reads on its own host's clock: from another
+        host pass ``t_ns=0`` (the daemon then stamps the target on arrival), or its targets are
+        dropped as stale or future-dated. References get no reply, so obvious mistakes (wrong lengths,
         non-finite numbers, a non-unit quaternion) raise ValueError here, and then nothing is
         sent or counted. Returns the seq sent.
         """
