@@ -35,6 +35,11 @@ def config_with_palm_limit(d: Path, limit: float) -> Path:
     text = (REPO / "configs" / "sim.toml").read_text()
     text, n = re.subn(r"(?m)^max_palm_speed_m_s = [0-9.]+", f"max_palm_speed_m_s = {limit}", text)
     assert n == 1
+    # a stream may not be faster than the palm limit (the config refuses it): keep it under
+    if re.search(r"(?m)^\[motion\]$", text):
+        text = re.sub(r"(?m)^\[motion\]$", f"[motion]\nstream_max_speed_m_s = {0.5 * limit}", text)
+    else:
+        text += f"\n[motion]\nstream_max_speed_m_s = {0.5 * limit}\n"
     text = text.replace('config_file = "zenoh.json5"', f'config_file = "{REPO / "configs" / "zenoh.json5"}"')
     p = d / "kpid.toml"
     p.write_text(text)
