@@ -121,4 +121,6 @@ def cap_issues(issues: list[tuple[str, str]]) -> list[tuple[str, str]]:
 
 def field_errors(issues: list[tuple[str, str]]) -> list[FieldError]:
     """(path, reason) pairs as FieldError structs (for SubmitReply / Event), at most MAX_ISSUES + 1."""
-    return [FieldError(path=p, reason=r) for p, r in cap_issues(issues)]
+    from kpid.wire.scan import printable  # lone surrogates cannot be encoded into a reply
+
+    return [FieldError(path=printable(p), reason=printable(r)) for p, r in cap_issues(issues)]

@@ -11,6 +11,9 @@ WIRE_VERSION = 1
 
 MAX_MESSAGE_BYTES = 1 << 20
 """Largest contract or reference kpid decodes [bytes]."""
+MAX_NESTING = 16
+"""Deepest nesting of objects and arrays in a rejected message that kpid parses further (a valid
+contract nests at most 6 deep); deeper ones are rejected at the container that crosses it."""
 
 ID_MAX_LEN = 64
 ID_PATTERN = r"^[A-Za-z0-9_.:-]+$"

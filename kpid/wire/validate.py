@@ -22,7 +22,7 @@ import msgspec
 
 from kpid.errors import ValidationError
 from kpid.wire import limits as L
-from kpid.wire import paths, structural
+from kpid.wire import paths, scan, structural
 from kpid.wire.codec import (
     Data,
     cap_issues,
@@ -133,14 +133,22 @@ def _decode(data: Data, type_: type, issues_of) -> Any:
     try:
         msg = msgspec.json.decode(data, type=type_)
     except msgspec.ValidationError as first:
+        # too deep, NaN/Infinity, bad UTF-8 or a lone surrogate: named by field, before json.loads
+        # (which recurses and accepts NaN) sees it
+        early = scan.scan(data)
+        if early:
+            raise ValidationError(cap_issues(early)) from None
         try:
             raw = loads_lenient(data)
-        except (ValueError, UnicodeDecodeError) as e:
-            raise ValidationError([(paths.ROOT, f"not valid JSON: {e}")]) from None
+        except (ValueError, UnicodeDecodeError, RecursionError) as e:
+            raise ValidationError([(scan.decode_error_at(data, str(e)), f"not valid JSON: {e}")]) from None
         found = issues_of(raw, None) or [paths.from_msgspec(paths.ROOT, str(first))]
         raise ValidationError(cap_issues(found)) from None
-    except msgspec.DecodeError as e:
-        raise ValidationError([(paths.ROOT, f"not valid JSON: {e}")]) from None
+    except (msgspec.DecodeError, RecursionError) as e:
+        early = scan.scan(data)
+        if early:
+            raise ValidationError(cap_issues(early)) from None
+        raise ValidationError([(scan.decode_error_at(data, str(e)), f"not valid JSON: {e}")]) from None
     issues = issues_of(None, msg, normalise=True)
     if issues:
         raise ValidationError(cap_issues(issues))
@@ -198,10 +206,10 @@ def _contract_rules_of(c: Contract, normalise: bool) -> Issues:
 def _best_effort_id(data: Data) -> str | None:
     try:
         raw = loads_lenient(data)
-    except (ValueError, UnicodeDecodeError):
+    except (ValueError, UnicodeDecodeError, RecursionError):
         return None
     ident = raw.get("id") if isinstance(raw, dict) else None
-    return ident if isinstance(ident, str) and len(ident) <= L.ID_MAX_LEN else None
+    return ident if isinstance(ident, str) and len(ident) <= L.ID_MAX_LEN and scan.printable(ident) == ident else None
 
 
 # ----------------------------------------------------------------------------- rules
