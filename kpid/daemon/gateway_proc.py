@@ -48,16 +48,38 @@ def fallback_errors(data: bytes, exc: BaseException) -> list:
     import msgspec
 
     from kpid.wire import Contract, FieldError
+    from kpid.wire.scan import decode_error_at, printable, scan
 
     try:
+        early = scan(data)  # NaN, bad UTF-8, lone surrogates, too deep: by field
+        if early:
+            return [FieldError(path=printable(p), reason=printable(r)) for p, r in early]
         msgspec.json.decode(data, type=Contract)
     except msgspec.ValidationError as e:
         m = re.match(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", str(e), re.S)
         path = (m.group("path") or "").lstrip(".") if m else ""
-        return [FieldError(path=path or "$", reason=(m.group("msg") if m else str(e)))]
+        return [FieldError(path=printable(path or "$"), reason=printable(m.group("msg") if m else str(e)))]
     except msgspec.DecodeError as e:
-        return [FieldError(path="$", reason=f"not valid JSON: {e}")]
-    return [FieldError(path="$", reason=f"could not be validated ({type(exc).__name__}: {exc})")]
+        return [FieldError(path=printable(decode_error_at(data, str(e))), reason=printable(f"not valid JSON: {e}"))]
+    except Exception as e:  # noqa: BLE001 - RecursionError, a bad payload type: still a rejection
+        exc = e
+    return [FieldError(path="$", reason=printable(f"could not be validated ({type(exc).__name__}: {exc})"))]
+
+
+def sendable_reply(reply):
+    """``reply`` if it encodes; else the same rejection without what cannot be encoded (an id or a
+    reason holding a lone surrogate), so the sender always gets a SubmitReply."""
+    from kpid.wire import FieldError, SubmitReply, encode
+    from kpid.wire.scan import printable
+
+    try:
+        encode(reply)
+        return reply
+    except Exception:  # noqa: BLE001
+        pass
+    ident = reply.id if isinstance(reply.id, str) and printable(reply.id) == reply.id else None
+    errors = [FieldError(path=printable(str(e.path)), reason=printable(str(e.reason))) for e in (reply.errors or [])]
+    return SubmitReply(accepted=reply.accepted, id=ident, errors=errors)
 
 
 class GatewayChild(Child):
@@ -115,7 +137,7 @@ class GatewayChild(Child):
                 if sh.demo.seq != demo_seen:
                     demo_seen, data = sh.demo.read_bytes()
                     if data:
-                        self.accept(data, source="demo")
+                        self._guarded_accept(data, source="demo")
                 sh.kstate.read()
                 if kst.get_int("t_ns"):
                     sh.theta.read()
@@ -207,8 +229,8 @@ class GatewayChild(Child):
         except Exception as exc:  # noqa: BLE001 - a validator bug must still give a rejection
             contract, reply = None, SubmitReply(accepted=False, id=None, errors=fallback_errors(data, exc))
         if contract is None:
-            self._event("rejected", now, contract_id=reply.id, reason=f"invalid contract ({source})",
-                        detail={"source": source}, errors=reply.errors)
+            reply = sendable_reply(reply)
+            self._rejected_event(now, reply, f"invalid contract ({source})", source)
             return reply
         mode = self.mode()
         if mode in ("idle", "fault") or self.ctl.get_int("shutdown") != L.RUN:
@@ -231,16 +253,46 @@ class GatewayChild(Child):
                     detail={"seq": seq, "accepted_ns": now, "source": source})
         return reply
 
+    def _rejected_event(self, now: int, reply, reason: str, source: str) -> None:
+        """The ``rejected`` event of a rejection; never raises (a put has no other answer)."""
+        try:
+            self._event("rejected", now, contract_id=reply.id, reason=reason, detail={"source": source},
+                        errors=reply.errors)
+        except Exception:  # noqa: BLE001
+            try:
+                self._event("rejected", now, contract_id=None, reason=reason, detail={"source": source},
+                            errors=sendable_reply(reply).errors)
+            except Exception:  # noqa: BLE001
+                pass
+
+    def _guarded_accept(self, data: bytes, source: str):
+        """:meth:`accept` that always answers with a SubmitReply: an unexpected failure is a
+        rejection at ``$`` (with a ``rejected`` event) rather than an exception."""
+        from kpid.wire import FieldError, SubmitReply
+        from kpid.wire.scan import printable
+
+        try:
+            return self.accept(data, source=source)
+        except Exception as exc:  # noqa: BLE001 - a bad payload must not escape the gateway
+            reply = SubmitReply(accepted=False, id=None, errors=[
+                FieldError(path="$", reason=printable(f"could not be handled ({type(exc).__name__}: {exc})"))])
+            self._rejected_event(time.monotonic_ns(), reply, f"invalid contract ({source})", source)
+            return reply
+
     def _on_contract_put(self, sample) -> None:
         try:
-            self.accept(_payload(sample), source="put")
+            self._guarded_accept(_payload(sample), source="put")
         except Exception:  # noqa: BLE001
             pass
 
     def _q_submit(self, q) -> None:
         from kpid.wire import encode
 
-        reply = self.accept(_payload(q), source="submit")
+        try:
+            data = _payload(q)
+        except Exception:  # noqa: BLE001
+            data = b""
+        reply = sendable_reply(self._guarded_accept(data, source="submit"))
         q.reply(self.keys.contract_submit, encode(reply))
 
     # -- references ----------------------------------------------------------------------------
