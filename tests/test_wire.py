@@ -369,10 +369,10 @@ def test_infinity_in_an_unbounded_position_is_rejected():
 
 
 def test_nan_literal_is_rejected_as_invalid_json():
-    """`NaN` is not JSON: the whole message is rejected at `$`."""
+    """`NaN` is not JSON: the message is rejected, at the field that holds it (issue 15 §4)."""
     text = example_bytes("winch_contract.json").decode().replace('"rate_rad_s": 1.2', '"rate_rad_s": NaN')
     found = issues_of(text)
-    assert found[0][0] == "$" and "JSON" in found[0][1]
+    assert found[0][0] == "motions.right.rate_rad_s" and "NaN is not valid JSON" in found[0][1]
 
 
 def test_all_errors_are_collected_not_just_the_first():
