@@ -189,8 +189,10 @@ class ReadyPose(FreeSpace):
             DEFAULT_POSTURE_RIGHT_RAD,
         )
 
+        from kpid.motor_order import LEFT_ARM, RIGHT_ARM
+
         q = super().initial_q_motor()
-        q[15:22], q[22:29] = DEFAULT_POSTURE_LEFT_RAD, DEFAULT_POSTURE_RIGHT_RAD
+        q[LEFT_ARM], q[RIGHT_ARM] = DEFAULT_POSTURE_LEFT_RAD, DEFAULT_POSTURE_RIGHT_RAD
         return q
 
 
