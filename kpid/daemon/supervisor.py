@@ -34,6 +34,7 @@ import os
 import signal
 import sys
 import time
+from multiprocessing.connection import wait as _wait_sentinels
 
 from kpid.daemon import layout as L
 from kpid.daemon import sdnotify
@@ -529,10 +530,20 @@ class Supervisor:
                     next_wd = time.monotonic() + wd
                 if self.duration_s is not None and time.monotonic() - self.t_ready >= self.duration_s:
                     self.stop_reason = f"--duration {self.duration_s:g} s"
-                time.sleep(PERIOD_S)
+                self._sleep()
         finally:
             self.shutdown()
         return self.exit_code()
+
+    def _sleep(self) -> None:
+        """Wait :data:`PERIOD_S`, or less: until a running child process exits (its sentinel), so a
+        death is seen as a death the moment the kernel reports it, not at the next period (and
+        never first as a silence). Children already known dead or failed are not waited on."""
+        sentinels = [p.sentinel for n, p in self.procs.items() if n not in self.failed and p.is_alive()]
+        if sentinels:
+            _wait_sentinels(sentinels, timeout=PERIOD_S)
+        else:
+            time.sleep(PERIOD_S)
 
     def exit_code(self) -> int:
         """0, or 1 for a demo run that ended in fault (the demo did not finish the way it should)."""
