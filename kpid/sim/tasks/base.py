@@ -53,6 +53,14 @@ class TaskError(KpidError):
         super().__init__(reason if value is None else f"{reason}: {value!r}")
 
 
+def trial_seed(seed) -> int:
+    """A task's trial seed as an ``int``; a bool, a non-integer or a negative number is a
+    :class:`TaskError` carrying the value (every task's ``instance`` reads its seed through this)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise TaskError("seed must be a non-negative integer", seed)
+    return int(seed)
+
+
 class UnknownTaskError(TaskError):
     """No task of that name; ``choices`` lists the registered names."""
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from collections.abc import Mapping
 
-from kpid.sim.tasks.base import TaskError, TaskStatus
+from kpid.sim.tasks.base import TaskStatus, trial_seed
 from kpid.sim.tasks.box import CLEAR_M, LIFT_PARAMS, PREGRASP_OUT_M, BoxCommander, BoxParams, BoxScene
 from kpid.sim.tasks.params import ParamTable
 
@@ -178,6 +178,4 @@ class BoxLiftTask:
         return LIFT_PARAMS
 
     def instance(self, seed: int, overrides: Mapping | None = None) -> BoxLiftInstance:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise TaskError("seed must be a non-negative integer", seed)
-        return BoxLiftInstance(BoxParams.draw(int(seed), LIFT_PARAMS, overrides))
+        return BoxLiftInstance(BoxParams.draw(trial_seed(seed), LIFT_PARAMS, overrides))

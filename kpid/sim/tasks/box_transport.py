@@ -46,7 +46,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from kpid.sim.tasks.base import TaskError, TaskStatus
+from kpid.sim.tasks.base import TaskStatus, trial_seed
 from kpid.sim.tasks.box import CLEAR_M, TRANSPORT_PARAMS, BoxCommander, BoxParams, BoxScene
 from kpid.sim.tasks.params import ParamTable
 
@@ -258,6 +258,4 @@ class BoxTransportTask:
         return TRANSPORT_PARAMS
 
     def instance(self, seed: int, overrides: Mapping | None = None) -> BoxTransportInstance:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise TaskError("seed must be a non-negative integer", seed)
-        return BoxTransportInstance(BoxParams.draw(int(seed), TRANSPORT_PARAMS, overrides))
+        return BoxTransportInstance(BoxParams.draw(trial_seed(seed), TRANSPORT_PARAMS, overrides))

@@ -209,7 +209,7 @@ import mujoco
 import numpy as np
 
 from kpid.resources import models_dir
-from kpid.sim.tasks.base import TaskError, TaskStatus
+from kpid.sim.tasks.base import TaskError, TaskStatus, trial_seed
 from kpid.sim.tasks.box import _quat_of_mat, _rotz, _set_box_geom, _stance, _unit
 from kpid.sim.tasks.params import ParamTable, signed, uniform
 
@@ -1470,6 +1470,4 @@ class DoorTask:
         return PARAMS
 
     def instance(self, seed: int, overrides: Mapping | None = None) -> DoorInstance:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise TaskError("seed must be a non-negative integer", seed)
-        return DoorInstance(DoorParams.draw(int(seed), overrides))
+        return DoorInstance(DoorParams.draw(trial_seed(seed), overrides))

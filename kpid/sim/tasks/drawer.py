@@ -122,7 +122,7 @@ import mujoco
 import numpy as np
 
 from kpid.resources import models_dir
-from kpid.sim.tasks.base import TaskError, TaskStatus
+from kpid.sim.tasks.base import TaskError, TaskStatus, trial_seed
 from kpid.sim.tasks.params import ParamTable, uniform
 
 SCENE_PATH: Path = models_dir() / "scenes" / "drawer.xml"
@@ -610,6 +610,4 @@ class DrawerTask:
         return PARAMS
 
     def instance(self, seed: int, overrides: Mapping | None = None) -> DrawerInstance:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise TaskError("seed must be a non-negative integer", seed)
-        return DrawerInstance(DrawerParams.draw(int(seed), overrides))
+        return DrawerInstance(DrawerParams.draw(trial_seed(seed), overrides))

@@ -136,7 +136,7 @@ import mujoco
 import numpy as np
 
 from kpid.resources import models_dir
-from kpid.sim.tasks.base import TaskError, TaskStatus
+from kpid.sim.tasks.base import TaskError, TaskStatus, trial_seed
 from kpid.sim.tasks.params import ParamTable, signed, uniform
 
 SCENE_PATH: Path = models_dir() / "scenes" / "winch.xml"
@@ -754,6 +754,4 @@ class WinchTask:
     def instance(self, seed: int, overrides: Mapping | None = None) -> WinchInstance:
         """Seed ``seed``'s trial; ``overrides`` ({name: value, "LO:HI", ...}) fix or re-range parameters
         (:meth:`kpid.sim.tasks.params.ParamTable.resolve`; a bad one raises ParamError)."""
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise TaskError("seed must be a non-negative integer", seed)
-        return WinchInstance(WinchParams.draw(int(seed), overrides))
+        return WinchInstance(WinchParams.draw(trial_seed(seed), overrides))

@@ -147,7 +147,7 @@ import mujoco
 import numpy as np
 
 from kpid.resources import models_dir
-from kpid.sim.tasks.base import REVISE_AFTER_S, TaskError, TaskStatus
+from kpid.sim.tasks.base import REVISE_AFTER_S, TaskError, TaskStatus, trial_seed
 from kpid.sim.tasks.params import ParamTable, choice, fixed, signed, uniform
 
 SCENE_PATH: Path = models_dir() / "scenes" / "writing.xml"
@@ -831,6 +831,4 @@ class WritingTask:
         return PARAMS
 
     def instance(self, seed: int, overrides: Mapping | None = None) -> WritingInstance:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise TaskError("seed must be a non-negative integer", seed)
-        return WritingInstance(WritingParams.draw(int(seed), overrides))
+        return WritingInstance(WritingParams.draw(trial_seed(seed), overrides))
