@@ -8,8 +8,6 @@ task's own contracts are still accepted.
 
 from __future__ import annotations
 
-import time
-
 import msgspec
 import numpy as np
 
@@ -28,12 +26,10 @@ def _compile(d: dict):
 
 
 def test_waypoints_grid_is_bounded_whatever_the_duration():
-    t0 = time.perf_counter()
+    # the grid's size, not a wall time, is what bounds the compile (tools/bench_compile.py times it)
     plan = _compile(WPDOS)  # bypasses validation: the core must stay cheap even so
-    dt = time.perf_counter() - t0
     core = plan.cores["right"]
-    assert len(core.grid_s_list) == GRID_MAX_POINTS
-    assert dt < 0.5, f"compiled in {dt:.3f} s"  # was 3.6 s; ~2 ms on an idle machine
+    assert len(core.grid_s_list) == GRID_MAX_POINTS  # was 360,001 points for this 3600 s path
     # the coarse grid still finds the nearest point: the palm at the path's 1800 s point
     s = 1800.0
     assert abs(core.direction_phase(core.sample(s).pos, s) - s) < 1.0
