@@ -481,7 +481,9 @@ def test_a_paused_simulator_is_a_slow_one_and_a_hung_one_a_fault_that_reset_rest
     assert "wall-clock" in d["why"] and "hung" in d["why"]
     assert not [e for e in daemon.events[n0:] if e["kind"] == "mode_changed" and e["detail"].get("from") == "?"]
     r = daemon.get("mode/reset", timeout=60)
-    assert r["ok"] and r["mode"] == "hold", r
+    assert r["ok"] and r["mode"] == "hold", (r, daemon.events[n0:])
+    # the loops that wait for the simulator are not blamed for its pause, nor for the new one's clock
+    assert [e["detail"]["process"] for e in daemon.events[n0:] if e["kind"] == "fault"] == ["backend"], daemon.events[n0:]
     assert daemon.child_pid("backend") != pid
     time.sleep(0.3)
     assert daemon.get("status")["mode"] == "hold"

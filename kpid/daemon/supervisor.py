@@ -104,6 +104,7 @@ class Supervisor:
         self._progress_len = 0
         self.sim = cfg.backend == "mujoco"  # staleness on the simulator's clock (kpid.daemon.simclock)
         self.watch = BeatWatch(L.LOOPS)
+        self._old_sim_clock: int | None = None
         #: every fault of the run as (seconds since ready, text), for the summary
         self.faults: list[tuple[float, str]] = []
         self._why: dict[str, str] = {}
@@ -127,8 +128,12 @@ class Supervisor:
     def _start(self, name: str) -> None:
         row = self.sh.beat_row(name)
         row[:] = 0
+        # a restarted process beats afresh; a new simulator starts a new clock, so the loops that wait
+        # for it count their silence from its first state too (not across the restart's jump)
         if name in self.watch.names:
             self.watch.forget(name)
+        if name == "backend" and self.sim:
+            self._old_sim_clock = self._sim_clock()  # until the new simulator writes its own clock
         p = self.ctx.Process(target=child_main, args=(self._spec(name),), name=f"kpid-{name}", daemon=True)
         p.start()
         self.procs[name] = p
@@ -263,14 +268,29 @@ class Supervisor:
             return silent_reason(name, sim=False, wall_silence_ns=now - int(row[L.BEAT_NS]), sim_silence_ns=None,
                                  stale_loop_s=s.stale_loop_s, hung_s=self.cfg.sim.hung_s)
         sim_silence = None if name not in WAITED_LOOPS or not sim_now else self.watch.sim_silence_ns(name, sim_now)
-        return silent_reason(name, sim=True, wall_silence_ns=self.watch.wall_silence_ns(name, now),
+        wall = now
+        if name in WAITED_LOOPS:
+            # a loop waits for the simulator's states: while the simulator itself is stopped (a paused or
+            # hung backend: its own fault), the loops' wall-clock silence stops counting
+            if "backend" in self.failed:
+                return None
+            wall = min(now, int(self.sh.beat_row("backend")[L.BEAT_NS]) + int(s.stale_loop_s * 1e9))
+        return silent_reason(name, sim=True, wall_silence_ns=self.watch.wall_silence_ns(name, wall),
                              sim_silence_ns=sim_silence, stale_loop_s=s.stale_loop_s, hung_s=self.cfg.sim.hung_s)
 
     def _check(self, now: int) -> None:
         sim_now = self._sim_clock() if self.sim else 0
+        if self.sim and self._old_sim_clock is not None:
+            # a restarted simulator: the slot still holds the old one's clock (a jump ahead when the new one
+            # writes). The loops that wait for it count their silence from the new clock's first value.
+            if sim_now == self._old_sim_clock:
+                sim_now = 0
+            else:
+                self._old_sim_clock = None
         if self.sim:
             rows = [self.sh.beat_row(n) for n in L.LOOPS]
-            self.watch.see([int(r[L.BEAT_COUNT]) for r in rows], sim_now, now, [bool(r[L.BEAT_READY]) for r in rows])
+            ready = [bool(r[L.BEAT_READY]) and (sim_now != 0 or n not in WAITED_LOOPS) for n, r in zip(L.LOOPS, rows)]
+            self.watch.see([int(r[L.BEAT_COUNT]) for r in rows], sim_now, now, ready)
         for name, p in list(self.procs.items()):
             if name in self.failed:
                 continue
