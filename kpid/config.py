@@ -162,6 +162,9 @@ class LoggingConfig(_Section):
     rotate_mb: Annotated[float, msgspec.Meta(gt=0, le=100000)] = 512.0
     chunk_kb: Annotated[int, msgspec.Meta(ge=16, le=65536)] = 1024
     compression: Literal["zstd", "lz4", "none"] = "zstd"
+    #: the 500 Hz channels (/lowstate, /lowcmd, /reference/<hand>): CDR with a ROS 2 .msg schema
+    #: (float32, kpid.log.binary_channels) or JSON as before
+    high_rate: Literal["cdr", "json"] = "cdr"
 
 
 class G1Config(_Section):

@@ -115,11 +115,24 @@ def _records(n_ticks: int, seed: int = 0) -> list[tuple[str, int, object]]:
     return out
 
 
-def _normalise(payload: object) -> object:
-    """What a payload reads back as: JSON round trip of msgspec's encoding (numpy -> lists)."""
+_BINARY = (LOWSTATE, LOWCMD, "/reference/left", "/reference/right")
+
+
+def _f32(x: object) -> object:
+    if isinstance(x, dict):
+        return {k: _f32(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_f32(v) for v in x]
+    return float(np.float32(x)) if isinstance(x, float) else x
+
+
+def _normalise(payload: object, topic: str = "") -> object:
+    """What a payload reads back as: JSON round trip of msgspec's encoding (numpy -> lists); on the
+    500 Hz channels (CDR) every float rounded to float32, their wire precision."""
     from kpid.log import encode_payload
 
-    return json.loads(encode_payload(payload))
+    d = json.loads(encode_payload(payload))
+    return _f32(d) if topic in _BINARY else d
 
 
 def _write(path, records, **kw) -> McapLogWriter:
@@ -152,14 +165,23 @@ def _expected_prefix(table: list[tuple[int, int]], cut: int) -> int:
 
 
 def test_default_registry_holds_exactly_kpids_topics_with_valid_jsonschemas():
-    """The 12 public topic names are registered, in order, each with a valid JSON Schema of an object."""
-    reg = default_registry()
-    assert TOPICS == EXPECTED_TOPICS
-    assert reg.topics == EXPECTED_TOPICS
-    for spec in reg:
-        jsonschema.Draft202012Validator.check_schema(spec.schema)
-        assert spec.schema["type"] == "object"
-        assert json.loads(spec.schema_data) == spec.schema
+    """The 12 public topic names are registered, in order, each with a valid JSON Schema of an object
+    (of the record as read); the 500 Hz ones are CDR channels with a ros2msg schema, unless asked for JSON."""
+    for high_rate in ("cdr", "json"):
+        reg = default_registry(high_rate)
+        assert TOPICS == EXPECTED_TOPICS
+        assert reg.topics == EXPECTED_TOPICS
+        for spec in reg:
+            jsonschema.Draft202012Validator.check_schema(spec.schema)
+            assert spec.schema["type"] == "object"
+            if spec.topic in ("/lowstate", "/lowcmd", "/reference/left", "/reference/right") and high_rate == "cdr":
+                assert (spec.message_encoding, spec.schema_encoding) == ("cdr", "ros2msg")
+                assert spec.schema_data.decode() == spec.codec.cdr.schema_text()
+            else:
+                assert (spec.message_encoding, spec.schema_encoding, spec.codec) == ("json", "jsonschema", None)
+                assert json.loads(spec.schema_data) == spec.schema
+    with pytest.raises(ChannelError, match="high_rate"):
+        default_registry("protobuf")
 
 
 def test_registry_rejects_duplicate_topic_and_non_object_schema():
@@ -189,7 +211,7 @@ def test_roundtrip_values_order_and_log_times(tmp_path):
     assert w.files == [path]
     assert sum(w.written.values()) == len(recs) and not any(w.dropped.values())
     got = list(read_log(path))
-    expected = [(topic, t, _normalise(p)) for topic, t, p in recs]
+    expected = [(topic, t, _normalise(p, topic)) for topic, t, p in recs]
     assert got == expected
     # per-topic filter keeps order and times
     only = list(read_log(path, topics=[THETA, EVENTS]))
@@ -229,14 +251,20 @@ def test_file_is_valid_for_mcaps_reader_with_summary_and_jsonschema_messages(tmp
         assert all(ci.compression == "zstd" for ci in summary.chunk_indexes)
         assert {c.topic for c in summary.channels.values()} == set(EXPECTED_TOPICS)
         validators = {}
+        reg = default_registry()
         for cid, ch in summary.channels.items():
             schema = summary.schemas[ch.schema_id]
+            if ch.topic in _BINARY:  # CDR with a ROS 2 .msg schema; the records it decodes to follow the JSON Schema
+                assert schema.encoding == "ros2msg" and ch.message_encoding == "cdr"
+                validators[ch.topic] = jsonschema.Draft202012Validator(reg[ch.topic].schema)
+                continue
             assert schema.encoding == "jsonschema" and ch.message_encoding == "json"
             validators[ch.topic] = jsonschema.Draft202012Validator(json.loads(schema.data))
         n = 0
         per_topic: dict[str, list[int]] = {}
         for schema, channel, message in reader.iter_messages(log_time_order=False):
-            validators[channel.topic].validate(json.loads(message.data))
+            codec = reg[channel.topic].codec
+            validators[channel.topic].validate(json.loads(message.data) if codec is None else codec.decode(message.data))
             per_topic.setdefault(channel.topic, []).append(message.log_time)
             n += 1
         assert n == len(recs)
@@ -379,7 +407,7 @@ def test_directory_mode_names_files_and_rotation_by_size_splits_into_readable_pa
         assert s["complete"] and not s["recovered"]
     assert total == len(recs)
     got = list(read_log(files))
-    assert got == [(topic, t, _normalise(p)) for topic, t, p in recs]
+    assert got == [(topic, t, _normalise(p, topic)) for topic, t, p in recs]
     assert summarize(files[-1])["dropped"] == {}
 
 
@@ -403,7 +431,7 @@ def test_truncated_file_yields_exactly_its_complete_chunks(tmp_path):
     recs = _records(200)
     full = tmp_path / "full.mcap"
     _write(full, recs, chunk_size_bytes=6 * 1024)
-    expected = [(topic, t, _normalise(p)) for topic, t, p in recs]
+    expected = [(topic, t, _normalise(p, topic)) for topic, t, p in recs]
     table = _chunk_table(full)
     assert len(table) >= 10
     data = full.read_bytes()
@@ -471,7 +499,7 @@ def _reference(path: Path, n_flush: int, n_total: int) -> list:
         w.flush()
         for topic, t, p in recs[n_flush:]:
             w.write(topic, t, p)
-    return [(topic, t, _normalise(p)) for topic, t, p in recs]
+    return [(topic, t, _normalise(p, topic)) for topic, t, p in recs]
 
 
 def _run_child(path: Path, n_flush: int, n_total: int, ending: str, wait_for_kill: bool) -> None:
@@ -554,17 +582,25 @@ def test_bad_payloads_are_counted_and_skipped_never_raised(tmp_path):
     assert not w.write(LOWSTATE, 4.5, good)
     assert not w.write(LOWSTATE, -1, good)
     assert not w.write(LOWCMD, 5, {"tau": np.array([1 + 2j])})
-    assert not w.write(LOWCMD, 6, b"not json")
+    assert not w.write(LOWCMD, 6, b"not cdr")  # a binary channel takes bytes only as a CDR message
+    assert not w.write(EVENTS, 6, b"not json")
+    assert not w.write(LOWCMD, 6, b'{"pre": "encoded"}')
+    assert not w.write(LOWCMD, 6, {"tau": [0.0] * 29, "not_a_field": 1})
     assert not w.write("/nope", 7, good)
     assert w.write(LOWSTATE, np.int64(8), good)
-    assert w.write(LOWCMD, 9, b'{"pre": "encoded"}')
+    cdr = default_registry()[LOWCMD].codec.encode({"tau": [1.5] * 29})
+    assert w.write(LOWCMD, 9, cdr)
+    assert w.write(EVENTS, 9, b'{"pre": "encoded"}')
     w.close()
-    assert w.dropped[LOWSTATE] == 4 and w.dropped[LOWCMD] == 2 and w.dropped["/nope"] == 1
-    assert "encode" in w.drop_reasons[LOWCMD] or "JSON object" in w.drop_reasons[LOWCMD]
+    assert w.dropped[LOWSTATE] == 4 and w.dropped[LOWCMD] == 4 and w.dropped["/nope"] == 1 and w.dropped[EVENTS] == 1
+    assert "encode" in w.drop_reasons[LOWCMD] or "CDR" in w.drop_reasons[LOWCMD]
+    assert "JSON object" in w.drop_reasons[EVENTS]
     assert "unknown topic" in w.drop_reasons["/nope"]
     assert w.written[LOWSTATE] == 2 and w.written[LOWCMD] == 1
-    assert [(t, ts) for t, ts, _ in read_log(path)] == [(LOWSTATE, 1), (LOWSTATE, 8), (LOWCMD, 9)]
-    assert summarize(path)["dropped"] == {LOWSTATE: 4, LOWCMD: 2, "/nope": 1}
+    got = list(read_log(path))
+    assert [(t, ts) for t, ts, _ in got] == [(LOWSTATE, 1), (LOWSTATE, 8), (LOWCMD, 9), (EVENTS, 9)]
+    assert got[2][2] == {"tau": [1.5] * 29} and got[3][2] == {"pre": "encoded"}
+    assert summarize(path)["dropped"] == {LOWSTATE: 4, LOWCMD: 4, "/nope": 1, EVENTS: 1}
     assert not w.write(LOWSTATE, 10, good)  # after close: dropped, not raised
     assert w.drop_reasons[LOWSTATE] == "writer closed"
 

@@ -42,6 +42,8 @@ LOG_STATS_SCHEMA = {
                         "additionalProperties": {"type": "integer", "minimum": 0}},
         "bad_records": {"type": "integer", "minimum": 0, "description": "Ring records that could not be decoded"},
         "bytes": {"type": "integer", "minimum": 0, "description": "Bytes written to the log so far"},
+        "drain_cpu_s": {"type": "number", "minimum": 0,
+                        "description": "CPU time the logger has spent draining so far (decode, encode, write) [s]"},
     },
     "required": ["records", "ring_dropped"],
 }
@@ -64,7 +66,9 @@ class LoggerChild(Child):
         cfg, sh, spec = self.cfg, self.sh, self.spec
         log_dir = spec.log_dir or str(cfg.log_dir())
         meta = {k: str(v) for k, v in (spec.metadata or {}).items()}
-        reg = default_registry()
+        reg = default_registry(cfg.logging.high_rate)
+        self.binary = frozenset(spec.topic for spec in reg if spec.binary)
+        self.drain_ns = 0  # CPU time spent draining (decode + encode + write), for /log_stats
         reg.register(LOG_STATS, LOG_STATS_SCHEMA, name="kpid.LogStats")
         w = McapLogWriter(log_dir, chunk_size_bytes=cfg.logging.chunk_kb * 1024, compression=cfg.logging.compression,
                           rotate_bytes=int(cfg.logging.rotate_mb * 1e6), metadata=meta, prefix=f"kpid-{cfg.robot}",
@@ -100,10 +104,11 @@ class LoggerChild(Child):
     def _drain(self, rings) -> int:
         w = self.w
         n = 0
+        c0 = time.thread_time_ns()
         for ring in rings.values():
             for topic_id, flags, t_ns, payload in ring.pop_all(4096):
                 try:
-                    topic, data = logrec.decode(topic_id, flags, payload)
+                    topic, data = logrec.decode(topic_id, flags, payload, self.binary)
                 except (KeyError, ValueError, IndexError):
                     self.bad += 1
                     continue
@@ -111,6 +116,7 @@ class LoggerChild(Child):
                 n += 1
             self.heartbeat(time.monotonic_ns())  # busy, not hung
         self.records += n
+        self.drain_ns += time.thread_time_ns() - c0
         return n
 
     def _timing(self, now: int, prev: dict) -> None:
@@ -150,7 +156,7 @@ class LoggerChild(Child):
         self.w.write(LOG_STATS, now, {
             "records": self.records, "ring_dropped": {p: r.dropped for p, r in rings.items()},
             "ring_pushed": {p: r.pushed for p, r in rings.items()}, "bad_records": self.bad,
-            "bytes": self.w.bytes_written,
+            "bytes": self.w.bytes_written, "drain_cpu_s": round(self.drain_ns * 1e-9, 4),
         })
 
     def _info(self, w, rings, closing: bool = False, closed: bool = False) -> None:

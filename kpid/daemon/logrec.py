@@ -13,6 +13,7 @@ import numpy as np
 
 from kpid.daemon import layout as L
 from kpid.daemon.seqlock import Layout, Record
+from kpid.log import binary_channels as BC
 from kpid.log.channels import TOPICS
 from kpid.runtime.records import temperatures_c
 from kpid.wire.motions import MOTION_TYPES
@@ -135,9 +136,64 @@ _DECODE = {
 }
 
 
-def decode(topic_id: int, flags: int, payload: bytes) -> tuple[str, dict | bytes]:
-    """(topic, payload for :meth:`McapLogWriter.write`) of one ring record. Raises KeyError/ValueError
-    for an unknown topic or a short binary record."""
+# -- straight to CDR (the log's binary channels, kpid.log.binary_channels): no dict on the way -----
+def _lowstate_cdr(r: Record, tail: bytes) -> bytes:
+    c = BC.LOWSTATE
+    f = c.empty()
+    for n in _LOWSTATE_SAME:
+        f[n] = r[n] if r[n].size > 1 else r[n][0]
+    f["motor_mode"] = r["motor_mode"]
+    f["motor_fault"] = r["motor_fault"] != 0
+    f["temperature_c"] = np.round(r["temperature_c"], 2)
+    f["casing_temperature_c"] = np.round(r["casing_temperature_c"], 2)
+    f["present"] = _LOWSTATE_PRESENT
+    return c.pack(f)
+
+
+def _lowcmd_cdr(r: Record, tail: bytes) -> bytes:
+    c = BC.LOWCMD
+    f = c.empty()
+    for n in ("q", "dq", "tau", "kp", "kd", "tau_requested"):
+        f[n] = r[n]
+    f["mode"] = r["mode"]
+    f["clamped"] = r["clamped"] != 0
+    f["seq"], f["mode_machine"], f["damping"] = r.get_int("seq"), r.get_int("mode_machine"), r.get_int("damping") != 0
+    f["present"] = _LOWCMD_PRESENT
+    return c.pack(f, {"daemon_mode": _mode_name(r.get_int("daemon_mode"))})
+
+
+def _reference_cdr(r: Record, tail: bytes) -> bytes:
+    c = BC.REFERENCE
+    f = c.empty()
+    for dst, src in _REF_FIELDS:
+        f[dst] = r[src] if r[src].size > 1 else r[src][0]
+    f["present"] = _REF_PRESENT
+    m = r.get_int("motion")
+    return c.pack(f, {"hand": HANDS[r.get_int("hand")], "motion": MOTIONS[m] if 0 <= m < len(MOTIONS) else "",
+                      "contract_id": tail.decode("utf-8", "replace")})
+
+
+def _present(codec, keys) -> int:
+    return sum(codec.bits[(k,) if isinstance(k, str) else k] for k in keys)
+
+
+_LOWSTATE_SAME = ("t_ns", "q", "dq", "ddq", "tau_est", "imu_quat_wxyz", "imu_gyro_rad_s", "imu_accel_m_s2", "tick",
+                  "mode_machine", "motor_status_bits")
+#: the keys the daemon's records hold (what _lowstate etc. return): their present bits
+_LOWSTATE_PRESENT = BC.CODECS["/lowstate"].mask_all
+_LOWCMD_PRESENT = BC.CODECS["/lowcmd"].mask_all
+_REF_FIELDS = (("pos_m", "pos"), ("quat_wxyz", "quat"), ("twist", "twist"), ("phase", "phase"), ("rho", "rho"),
+               ("nominal_pos_m", "nominal_pos"), ("nominal_quat_wxyz", "nominal_quat"), ("palm_pos_m", "palm_pos"),
+               ("lead_m", "lead"), ("gate", "gate"))
+_REF_PRESENT = BC.CODECS["/reference/left"].mask_all
+_CDR = {"/lowstate": _lowstate_cdr, "/lowcmd": _lowcmd_cdr, "/reference/left": _reference_cdr,
+        "/reference/right": _reference_cdr}
+
+
+def decode(topic_id: int, flags: int, payload: bytes, binary: frozenset[str] | set[str] = frozenset()) -> tuple[str, dict | bytes]:
+    """(topic, payload for :meth:`McapLogWriter.write`) of one ring record: for a topic in ``binary``
+    (the log's CDR channels) the CDR message itself, else the record's dict (or its JSON as is).
+    Raises KeyError/ValueError for an unknown topic or a short binary record."""
     topic = TOPICS[topic_id]
     if flags == JSON:
         return topic, payload
@@ -145,6 +201,8 @@ def decode(topic_id: int, flags: int, payload: bytes) -> tuple[str, dict | bytes
     if len(payload) < lay.nbytes:
         raise ValueError(f"{topic}: binary record of {len(payload)} bytes, expected {lay.nbytes}")
     rec, tail = _rec(lay, payload)
+    if topic in binary:
+        return topic, _CDR[topic](rec, tail)
     return topic, _DECODE[topic](rec, tail)
 
 

@@ -301,16 +301,25 @@ _DEFAULT_SCHEMAS.update(
 @dataclass(frozen=True)
 class ChannelSpec:
     """One channel: its topic, schema name and JSON Schema (a plain JSON dict, never mutated) and the
-    canonical bytes of that schema written into the MCAP Schema record."""
+    bytes written into the MCAP Schema record: the canonical JSON Schema for a JSON channel; for a
+    binary one (``message_encoding="cdr"``, ``codec`` set) its ``ros2msg`` definition, the JSON
+    Schema then describing the record the codec decodes to."""
 
     topic: str
     schema_name: str
     schema: dict[str, Any] = field(repr=False)
     schema_data: bytes = field(repr=False, compare=False, default=b"")
+    message_encoding: str = "json"
+    schema_encoding: str = "jsonschema"
+    codec: Any = field(repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
         if not self.schema_data:
             object.__setattr__(self, "schema_data", canonical_schema_bytes(self.topic, self.schema))
+
+    @property
+    def binary(self) -> bool:
+        return self.codec is not None
 
 
 def canonical_schema_bytes(topic: str, schema: Mapping[str, Any]) -> bytes:
@@ -440,13 +449,34 @@ class ChannelRegistry:
         return ChannelRegistry(tuple(self._specs.values()))
 
 
-def default_registry() -> ChannelRegistry:
-    """A fresh registry holding kpid's channels (:data:`TOPICS`, in that order)."""
+#: ``[logging] high_rate``: how the 500 Hz channels are written (:mod:`kpid.log.binary_channels`)
+HIGH_RATE_ENCODINGS: tuple[str, ...] = ("cdr", "json")
+
+
+def json_schemas() -> dict[str, tuple[str, dict[str, Any]]]:
+    """topic -> (schema name, JSON Schema of the record as kpid's reader yields it), every channel."""
+    return {**_DEFAULT_SCHEMAS, **_wire_schemas()}
+
+
+def default_registry(high_rate: str = "cdr") -> ChannelRegistry:
+    """A fresh registry holding kpid's channels (:data:`TOPICS`, in that order): the 500 Hz ones
+    (``/lowstate``, ``/lowcmd``, ``/reference/<hand>``) in CDR when ``high_rate`` is ``"cdr"``,
+    in JSON when ``"json"``; every other channel in JSON."""
+    if high_rate not in HIGH_RATE_ENCODINGS:
+        raise ChannelError("*", f"high_rate must be one of {', '.join(HIGH_RATE_ENCODINGS)}, got {high_rate!r}")
+    from kpid.log.binary_channels import CODECS
+    from kpid.log.cdr import MESSAGE_ENCODING, SCHEMA_ENCODING
+
     reg = ChannelRegistry()
-    schemas = {**_DEFAULT_SCHEMAS, **_wire_schemas()}
+    schemas = json_schemas()
     for topic in TOPICS:
         name, schema = schemas[topic]
-        reg.register(topic, schema, name=name)
+        spec = reg.register(topic, schema, name=name)
+        codec = CODECS.get(topic) if high_rate == "cdr" else None
+        if codec is not None:
+            reg._add(ChannelSpec(topic=topic, schema_name=codec.cdr.name, schema=spec.schema,
+                                 schema_data=codec.cdr.schema_text().encode(), message_encoding=MESSAGE_ENCODING,
+                                 schema_encoding=SCHEMA_ENCODING, codec=codec), replace=True)
     return reg
 
 
@@ -468,6 +498,8 @@ __all__ = [
     "WRENCH_ESTIMATE",
     "WRENCH_GROUND_TRUTH",
     "canonical_schema_bytes",
+    "HIGH_RATE_ENCODINGS",
     "default_registry",
+    "json_schemas",
     "schema_from_struct",
 ]

@@ -109,6 +109,18 @@ class _Stop(Exception):
     """Internal: stop the scan here (truncated or corrupt record)."""
 
 
+class _Undecodable:
+    """The codec of a channel in an encoding kpid does not read: every message counts as undecodable."""
+
+    @staticmethod
+    def decode(data: bytes) -> object:
+        raise ValueError("not an encoding kpid decodes")
+
+
+_UNKNOWN = _Undecodable()
+_UNSEEN = object()
+
+
 class LogReader:
     """Scan one MCAP file. Iterate :meth:`raw_messages` or :meth:`messages`; :attr:`info` is
     final once the iteration is exhausted (partial if you stop early)."""
@@ -122,15 +134,32 @@ class LogReader:
     # -------------------------------------------------------------- iteration
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
-        """Yield ``(topic, log_time_ns, payload)`` with the JSON payload decoded (dicts, lists, ...)."""
+        """Yield ``(topic, log_time_ns, payload)`` with the payload decoded (dicts, lists, ...): JSON
+        channels as JSON; kpid's CDR channels (:mod:`kpid.log.binary_channels`) into the same records
+        a JSON log holds; a channel in another encoding is counted as undecodable."""
         decode = msgspec.json.decode
+        codecs: dict[str, object] = {}  # topic -> None (JSON) or its DictCodec
         for m in self.raw_messages(topics):
+            codec = codecs.get(m.topic, _UNSEEN)
+            if codec is _UNSEEN:
+                codec = codecs[m.topic] = self._codec(m.topic)
             try:
-                payload = decode(m.data)
-            except msgspec.DecodeError:
+                payload = decode(m.data) if codec is None else codec.decode(m.data)
+            except (msgspec.DecodeError, ValueError):
                 self.info.undecodable += 1
                 continue
             yield (m.topic, m.log_time_ns, payload)
+
+    def _codec(self, topic: str):
+        """How to decode ``topic``'s messages: None (JSON), a DictCodec, or :data:`_UNKNOWN`."""
+        from kpid.log.binary_channels import BY_SCHEMA
+
+        ch = next((c for c in self.info.channels.values() if c.topic == topic), None)
+        if ch is None or ch.message_encoding == "json":
+            return None
+        if ch.message_encoding == "cdr" and ch.schema_name in BY_SCHEMA:
+            return BY_SCHEMA[ch.schema_name]
+        return _UNKNOWN
 
     def raw_messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
         """Yield every message as :class:`RawMessage` (optionally only these topics), in file order."""

@@ -34,11 +34,11 @@ from typing import Any, Mapping
 import msgspec
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
-from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from kpid import __version__ as _KPID_VERSION
 from kpid.log.channels import ChannelRegistry, ChannelSpec, default_registry
+from kpid.log.cdr import HEADER as CDR_HEADER
 from kpid.log.encoding import make_encoder
 from kpid.log.errors import LogOpenError, LogOptionError, LogWriteError
 
@@ -223,6 +223,7 @@ class McapLogWriter:
         self._fsync = bool(fsync)
         self._registry = (channels if channels is not None else default_registry()).copy()
         self._encoder = make_encoder()
+        self._codecs: dict = {}  # topic -> DictCodec of the binary channels (kpid.log.binary_channels)
 
         self._written: dict[str, int] = {t: 0 for t in self._registry.topics}
         self._dropped: dict[str, int] = {t: 0 for t in self._registry.topics}
@@ -325,9 +326,11 @@ class McapLogWriter:
         key = (spec.schema_name, spec.schema_data)
         schema_id = self._schema_ids.get(key)
         if schema_id is None:
-            schema_id = self._mcap.register_schema(spec.schema_name, SchemaEncoding.JSONSchema, spec.schema_data)
+            schema_id = self._mcap.register_schema(spec.schema_name, spec.schema_encoding, spec.schema_data)
             self._schema_ids[key] = schema_id
-        self._channel_ids[spec.topic] = self._mcap.register_channel(spec.topic, MessageEncoding.JSON, schema_id)
+        self._channel_ids[spec.topic] = self._mcap.register_channel(spec.topic, spec.message_encoding, schema_id)
+        if spec.codec is not None:
+            self._codecs[spec.topic] = spec.codec
 
     # ------------------------------------------------------------------ public API
 
@@ -355,8 +358,9 @@ class McapLogWriter:
     ) -> bool:
         """Log one record; return True if written, False if dropped. Never raises.
 
-        ``payload``: a dict, msgspec Struct or dataclass (JSON-encoded with numpy support),
-        or ``bytes`` already holding one JSON object (written as is). ``log_time_ns`` and
+        ``payload``: a dict, msgspec Struct or dataclass (JSON-encoded with numpy support; on a
+        binary channel, encoded by its codec), or ``bytes`` already holding one JSON object or,
+        on a binary channel, one CDR message (written as is). ``log_time_ns`` and
         ``publish_time_ns`` (default: ``log_time_ns``) are integer ns in [0, 2**64).
         A record that cannot be logged (unknown topic, bad time, payload that does not
         encode to a JSON object, writer closed or failed) is counted in
@@ -387,15 +391,19 @@ class McapLogWriter:
                     return self._drop(topic, f"publish_time_ns is not an integer: {type(publish_time_ns).__name__}")
             if not 0 <= pt < _U64:
                 return self._drop(topic, f"publish_time_ns out of range: {pt}")
+        codec = self._codecs.get(topic)
         if isinstance(payload, (bytes, bytearray, memoryview)):
             data = bytes(payload)
         else:
             try:
-                data = self._encoder.encode(payload)
+                data = self._encoder.encode(payload) if codec is None else codec.encode(payload)
             except Exception as exc:  # noqa: BLE001 - any encoding failure drops this record only
                 return self._drop(topic, f"cannot encode payload: {exc}")
-        if not data.startswith(b"{"):
-            return self._drop(topic, f"payload is not a JSON object ({type(payload).__name__})")
+        if codec is None:
+            if not data.startswith(b"{"):
+                return self._drop(topic, f"payload is not a JSON object ({type(payload).__name__})")
+        elif not data.startswith(CDR_HEADER[:2]) or len(data) < 4 + codec.cdr.fixed_size:
+            return self._drop(topic, f"payload is not a {codec.cdr.name} CDR message ({len(data)} bytes)")
 
         seq = self._written[topic] % _U32
         sink = self._sink

@@ -1,0 +1,129 @@
+"""Fixed-layout CDR messages with a ROS 2 ``.msg`` schema: the log's compact binary encoding.
+
+A :class:`CdrType` is a flat message of primitive fields and fixed-size arrays of them, then any
+number of strings at the end. One message is serialised as OMG CDR (XCDR1, little-endian: the
+4-byte encapsulation header ``00 01 00 00``, then each field aligned to its own size, counted
+from the end of that header; fixed arrays carry no length; a string is a uint32 length that
+counts its terminating NUL, the bytes, the NUL). That is the ROS 2 wire format, so an MCAP
+channel with ``message_encoding="cdr"`` and a ``ros2msg`` schema (:meth:`CdrType.schema_text`)
+is read by Foxglove, the ``mcap`` CLI, ``@mcap/core`` and ``mcap-ros2-support`` without kpid.
+
+The fixed part is one numpy structured dtype with the CDR offsets (:attr:`CdrType.dtype`), so
+encoding a record is a handful of array assignments and one ``tobytes()`` — no per-number work.
+
+Field types: ``float32``, ``float64``, ``int64``, ``uint32``, ``int32``, ``uint8``, ``bool``.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+#: the encapsulation header of a little-endian plain CDR payload (what ROS 2 writes)
+HEADER = b"\x00\x01\x00\x00"
+MESSAGE_ENCODING = "cdr"
+SCHEMA_ENCODING = "ros2msg"
+
+#: field type -> (numpy format, size and alignment in bytes)
+PRIMITIVES: dict[str, tuple[str, int]] = {
+    "float64": ("<f8", 8), "int64": ("<i8", 8), "float32": ("<f4", 4), "uint32": ("<u4", 4), "int32": ("<i4", 4),
+    "uint8": ("u1", 1), "bool": ("u1", 1),
+}
+_U32 = struct.Struct("<I")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One fixed field: ``name`` (lower snake case, as ROS 2 requires), ``type`` (a :data:`PRIMITIVES`
+    key), ``count`` (1: a scalar; more: a fixed-size array ``type[count]``), ``doc`` (the schema's
+    comment: meaning and unit)."""
+
+    name: str
+    type: str
+    count: int = 1
+    doc: str = ""
+
+
+class CdrError(ValueError):
+    """A CDR message that does not fit its type (too short, a bad header, a string without its NUL)."""
+
+
+class CdrType:
+    """A flat CDR message: ``fields`` (fixed part, in wire order) then ``strings`` (names).
+
+    ``name`` is the ROS 2 type name written as the MCAP schema name (``package/msg/Type``)."""
+
+    def __init__(self, name: str, fields: Sequence[Field], strings: Sequence[str] = (), doc: str = ""):
+        self.name, self.doc = name, doc
+        self.fields = tuple(fields)
+        self.strings = tuple(strings)
+        names, formats, offsets = [], [], []
+        off = 0
+        for f in self.fields:
+            if f.type not in PRIMITIVES:
+                raise ValueError(f"{name}.{f.name}: unknown CDR field type {f.type!r} (known: {', '.join(PRIMITIVES)})")
+            if f.count < 1:
+                raise ValueError(f"{name}.{f.name}: count must be >= 1, got {f.count}")
+            fmt, size = PRIMITIVES[f.type]
+            off = -(-off // size) * size
+            names.append(f.name)
+            formats.append(fmt if f.count == 1 else (fmt, (f.count,)))
+            offsets.append(off)
+            off += size * f.count
+        dup = {n for n in names + list(self.strings) if (names + list(self.strings)).count(n) > 1}
+        if dup:
+            raise ValueError(f"{name}: duplicate field names {sorted(dup)}")
+        self.fixed_size = off
+        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": off})
+
+    # -- schema ----------------------------------------------------------------------------
+    def schema_text(self) -> str:
+        """The ``ros2msg`` definition (one field a line, with its meaning as a comment)."""
+        lines = [f"# {line}".rstrip() for line in self.doc.splitlines()] if self.doc else []
+        for f in self.fields:
+            t = f.type if f.count == 1 else f"{f.type}[{f.count}]"
+            lines.append(f"{t} {f.name}" + (f"  # {f.doc}" if f.doc else ""))
+        lines.extend(f"string {s}" for s in self.strings)
+        return "\n".join(lines) + "\n"
+
+    # -- encode / decode ---------------------------------------------------------------------
+    def empty(self) -> np.ndarray:
+        """A zeroed fixed part (a 0-d structured array) to fill field by field."""
+        return np.zeros((), dtype=self.dtype)
+
+    def pack(self, fixed: np.ndarray, strings: Mapping[str, str] | None = None) -> bytes:
+        """One message: the header, ``fixed`` (from :meth:`empty`), then the strings (missing: empty)."""
+        out = [HEADER, fixed.tobytes()]
+        if self.strings:
+            pos = self.fixed_size
+            for s in self.strings:
+                b = ((strings or {}).get(s) or "").encode("utf-8", "replace") + b"\x00"
+                pad = -pos % 4
+                out.append(b"\x00" * pad + _U32.pack(len(b)) + b)
+                pos += pad + 4 + len(b)
+        return b"".join(out)
+
+    def unpack(self, data: bytes | memoryview) -> tuple[np.ndarray, dict[str, str]]:
+        """(fixed part as a 0-d structured array, strings) of one message; raises :class:`CdrError`."""
+        if len(data) < 4 + self.fixed_size:
+            raise CdrError(f"{self.name}: {len(data)} bytes, the fixed part alone needs {4 + self.fixed_size}")
+        if bytes(data[:2]) != HEADER[:2]:
+            raise CdrError(f"{self.name}: encapsulation {bytes(data[:4]).hex()} is not little-endian plain CDR")
+        body = memoryview(data)[4:]
+        fixed = np.frombuffer(body[: self.fixed_size], dtype=self.dtype, count=1).reshape(())
+        out: dict[str, str] = {}
+        pos = self.fixed_size
+        for s in self.strings:
+            pos += -pos % 4
+            if pos + 4 > len(body):
+                raise CdrError(f"{self.name}.{s}: message ends before the string's length")
+            (n,) = _U32.unpack_from(body, pos)
+            pos += 4
+            if n < 1 or pos + n > len(body) or body[pos + n - 1] != 0:
+                raise CdrError(f"{self.name}.{s}: string of length {n} does not fit or lacks its NUL")
+            out[s] = bytes(body[pos : pos + n - 1]).decode("utf-8", "replace")
+            pos += n
+        return fixed, out
