@@ -510,18 +510,30 @@ def test_sigterm_damps_exits_0_and_leaves_a_complete_mcap(daemon):
     for t in ("/lowstate", "/lowcmd", "/reference/right", "/theta", "/wrench_estimate", "/wrench_ground_truth",
               "/contract", "/events", "/loop_timing", "/interaction_state", "/adaptation", "/log_stats"):
         assert t in topics, t
-    # third-party view: the mcap library's own reader, each channel's JSON Schema on its messages
+    # third-party view: the mcap library's own reader, each JSON channel's JSON Schema on its messages,
+    # the 500 Hz CDR channels decoded by mcap-ros2-support from their ros2msg schemas
     jsonschema = pytest.importorskip("jsonschema")
+    ros2 = pytest.importorskip("mcap_ros2.decoder")
     from mcap.reader import make_reader
 
     seen: dict[str, int] = {}
+    cdr = {"/lowstate", "/lowcmd", "/reference/left", "/reference/right"}
+    factory = ros2.DecoderFactory()
     with open(files[0], "rb") as fh:
-        for schema, channel, message in make_reader(fh).iter_messages():
+        for schema, channel, message in make_reader(fh).iter_messages(log_time_order=False):
             k = seen.get(channel.topic, 0)
             seen[channel.topic] = k + 1
             if k < 3:  # the first few of every channel
-                assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
-                jsonschema.validate(json.loads(message.data), json.loads(schema.data))
+                if channel.topic in cdr:
+                    assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+                    msg = factory.decoder_for("cdr", schema)(message.data)
+                    if channel.topic.startswith("/reference/"):
+                        assert len(msg.pos_m) == 3 and msg.hand == channel.topic.rsplit("/", 1)[1]
+                    else:
+                        assert len(msg.q) == 29
+                else:
+                    assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+                    jsonschema.validate(json.loads(message.data), json.loads(schema.data))
     assert sum(seen.values()) == res.message_count
     stats = [r for t, _, r in res.messages if t == "/log_stats"][-1]
     assert sum(stats["ring_dropped"].values()) == 0 and stats["records"] > 1000
