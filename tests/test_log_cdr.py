@@ -10,11 +10,10 @@ import struct
 import numpy as np
 import pytest
 
-from kpid.daemon import layout as L
 from kpid.daemon import logrec
 from kpid.daemon.seqlock import Record
 from kpid.log import McapLogWriter, default_registry, read_log
-from kpid.log.binary_channels import CODECS, LOWCMD, LOWSTATE, REFERENCE
+from kpid.log.binary_channels import CODECS, LOWSTATE, REFERENCE
 from kpid.log.cdr import CdrError, CdrType, Field
 from kpid.log.reader import LogReader
 

@@ -144,8 +144,8 @@ def _lowstate_cdr(r: Record, tail: bytes) -> bytes:
         f[n] = r[n] if r[n].size > 1 else r[n][0]
     f["motor_mode"] = r["motor_mode"]
     f["motor_fault"] = r["motor_fault"] != 0
-    f["temperature_c"] = np.round(r["temperature_c"], 2)
-    f["casing_temperature_c"] = np.round(r["casing_temperature_c"], 2)
+    f["temperature_cc"] = _centi(r["temperature_c"])
+    f["casing_temperature_cc"] = _centi(r["casing_temperature_c"])
     f["present"] = _LOWSTATE_PRESENT
     return c.pack(f)
 
@@ -173,8 +173,11 @@ def _reference_cdr(r: Record, tail: bytes) -> bytes:
                       "contract_id": tail.decode("utf-8", "replace")})
 
 
-def _present(codec, keys) -> int:
-    return sum(codec.bits[(k,) if isinstance(k, str) else k] for k in keys)
+def _centi(t: np.ndarray) -> np.ndarray:
+    """Temperatures [°C] as the CDR field's int16 centi-degrees (NaN: unknown)."""
+    c = np.round(np.nan_to_num(t, nan=0.0) * 100).clip(-32767, 32767).astype(np.int16)
+    c[np.isnan(t)] = BC.UNKNOWN_CC
+    return c
 
 
 _LOWSTATE_SAME = ("t_ns", "q", "dq", "ddq", "tau_est", "imu_quat_wxyz", "imu_gyro_rad_s", "imu_accel_m_s2", "tick",

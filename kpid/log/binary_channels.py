@@ -18,11 +18,10 @@ no generated code, no extra dependency).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
-
-import numpy as np
 
 from kpid.log.cdr import CdrError, CdrType, Field
 
@@ -33,7 +32,8 @@ PACKAGE = "kpid_msgs/msg"
 @dataclass(frozen=True)
 class Key:
     """One record key: its ``path`` in the dict (``("imu", "quat_wxyz")``), the CDR field (or string)
-    holding it, and its ``kind``: ``f`` float(s), ``t`` temperatures (°C, 2 decimals), ``i`` int(s),
+    holding it, and its ``kind``: ``f`` float(s), ``t`` temperatures (°C in the record, int16
+    centi-degrees on the wire), ``i`` int(s),
     ``b`` bool(s), ``s`` a string, ``n`` a string or ``None`` (written as an empty string)."""
 
     path: tuple[str, ...]
@@ -41,22 +41,27 @@ class Key:
     kind: str
 
 
-def _floats(a: np.ndarray) -> Any:
-    if a.ndim == 0:
-        x = float(a)
-        return x if math.isfinite(x) else None
-    v = a.astype(np.float64)
-    if np.isfinite(v).all():
-        return v.tolist()
-    return [x if math.isfinite(x) else None for x in v.tolist()]
+_NAN = float("nan")
+#: a temperature not known (the simulator's casing), in the int16 centi-degree fields
+UNKNOWN_CC = -32768
 
 
-def _temps(a: np.ndarray) -> list:
-    return [x if x == x else None for x in np.round(a.astype(np.float64), 2).tolist()]
+def _finite_or_none(vals) -> list:
+    return [x if math.isfinite(x) else None for x in vals]
+
+
+def centi(x: Any) -> int:
+    """A temperature [°C] (None or NaN: unknown) as the int16 centi-degrees of the CDR field."""
+    if x is None or math.isnan(x):
+        return UNKNOWN_CC
+    return max(-32767, min(32767, round(float(x) * 100)))
 
 
 class DictCodec:
-    """A JSON-like record <-> one CDR message of ``cdr`` (a ``present`` uint32 field first)."""
+    """A JSON-like record <-> one CDR message of ``cdr`` (which has a ``present`` uint32 field).
+
+    Encoding and decoding go through the type's flat value tuple (``struct``), never numpy: a
+    record of Python lists (what the lockstep logs) costs a few microseconds either way."""
 
     def __init__(self, cdr: CdrType, keys: tuple[Key, ...]):
         if "present" not in cdr.dtype.names or len(keys) > 32:
@@ -64,69 +69,113 @@ class DictCodec:
         self.cdr, self.keys = cdr, keys
         self.bits = {k.path: 1 << i for i, k in enumerate(keys)}
         self.mask_all = (1 << len(keys)) - 1
+        self._top = frozenset(k.path[0] for k in keys)
+        self._present_at = cdr.slices["present"][0]
+        # per key: (bit, path, kind, field, first value index, count); strings have index -1
+        self._plan = tuple((1 << i, k.path, k.kind, k.field, *(cdr.slices[k.field] if k.kind not in "sn" else (-1, 0)))
+                           for i, k in enumerate(keys))
+        defaults = [0] * cdr.n_values
+        for f in cdr.fields:
+            if f.type.startswith("float"):
+                i0, n = cdr.slices[f.name]
+                defaults[i0:i0 + n] = [_NAN] * n
+            elif f.type == "bool":
+                i0, n = cdr.slices[f.name]
+                defaults[i0:i0 + n] = [False] * n
+        self._defaults = defaults
 
     def encode(self, d: Mapping[str, Any]) -> bytes:
         """One record as a CDR message. Raises KeyError naming a key the type does not carry,
-        ValueError/TypeError for a value of the wrong shape."""
-        known = {k.path[0] for k in self.keys}
-        extra = [k for k in d if k not in known]
-        if extra:
-            raise KeyError(f"{self.cdr.name} has no field for {', '.join(map(repr, extra))}")
-        fixed = self.cdr.empty()
+        ValueError/TypeError for a value of the wrong shape or kind."""
+        for k in d:
+            if k not in self._top:
+                raise KeyError(f"{self.cdr.name} has no field for {k!r}")
+        vals = list(self._defaults)
         strings: dict[str, str] = {}
         present = 0
-        for i, k in enumerate(self.keys):
-            v: Any = d
-            there = True
-            for p in k.path:
-                there = isinstance(v, Mapping) and p in v
-                v = v[p] if there else None
-                if not there:
-                    break
-            if k.kind in "sn":
-                if there and (v is not None or k.kind == "n"):
-                    strings[k.field] = "" if v is None else str(v)
-                    present |= 1 << i
+        for bit, path, kind, field_, i0, n in self._plan:
+            if len(path) == 1:
+                v: Any = d.get(path[0], _MISSING)
+            else:
+                v = d
+                for p in path:
+                    try:
+                        v = v[p]
+                    except (KeyError, TypeError, IndexError):
+                        v = _MISSING
+                        break
+            if v is _MISSING:
+                continue
+            if i0 < 0:  # a string
+                if v is not None or kind == "n":
+                    strings[field_] = "" if v is None else str(v)
+                    present |= bit
                 continue
             if v is None:
-                if k.kind in "ft":
-                    fixed[k.field] = np.nan
                 continue
-            present |= 1 << i
-            a = np.asarray(v)
-            if a.dtype.kind not in "biufO":
-                raise TypeError(f"{self.cdr.name}.{k.field}: {a.dtype} values, expected numbers")
-            fixed[k.field] = np.array(v, dtype=np.float64) if k.kind in "ft" else a  # None -> NaN
-        fixed["present"] = present
-        return self.cdr.pack(fixed, strings)
+            present |= bit
+            if n == 1:
+                vals[i0] = centi(v) if kind == "t" else v
+                continue
+            if hasattr(v, "tolist"):
+                v = v.tolist()
+            if len(v) != n:
+                raise ValueError(f"{self.cdr.name}.{field_}: {len(v)} values, expected {n}")
+            if kind == "t":
+                if None in v:
+                    v = [UNKNOWN_CC] * n if v.count(None) == n else [UNKNOWN_CC if x is None else centi(x) for x in v]
+                else:
+                    try:
+                        v = [round(x * 100) for x in v]  # whole centi-degrees (NaN: ValueError)
+                    except (ValueError, TypeError, OverflowError):
+                        v = [centi(x) for x in v]
+            elif kind == "f" and None in v:
+                v = [_NAN if x is None else x for x in v]
+            vals[i0:i0 + n] = v
+        vals[self._present_at] = present
+        try:
+            return self.cdr.pack_values(vals, strings)
+        except (struct.error, TypeError) as exc:
+            bad = next((f"{f} ({type(vals[j]).__name__} {vals[j]!r:.40})" for _b, _p, _k, f, i0, n in self._plan
+                        if i0 >= 0 for j in range(i0, i0 + n) if not isinstance(vals[j], (int, float))), "")
+            raise TypeError(f"{self.cdr.name}: cannot encode {bad or 'a value'}: {exc}") from None
 
     def decode(self, data: bytes | memoryview) -> dict[str, Any]:
         """The record a message holds (the keys it was written with). Raises :class:`CdrError`."""
-        fixed, strings = self.cdr.unpack(data)
-        present = int(fixed["present"])
+        vals, strings = self.cdr.unpack_values(data)
+        present = vals[self._present_at]
         out: dict[str, Any] = {}
-        for i, k in enumerate(self.keys):
-            if not present & (1 << i):
+        for bit, path, kind, field_, i0, n in self._plan:
+            if not present & bit:
                 continue
-            if k.kind in "sn":
-                v: Any = strings.get(k.field, "")
-                if k.kind == "n" and not v:
+            if i0 < 0:
+                v: Any = strings.get(field_, "")
+                if kind == "n" and not v:
+                    v = None
+            elif n == 1:
+                v = vals[i0]
+                if kind == "f" and not math.isfinite(v):
                     v = None
             else:
-                a = fixed[k.field]
-                if k.kind == "f":
-                    v = _floats(a)
-                elif k.kind == "t":
-                    v = _temps(a)
-                elif k.kind == "b":
-                    v = bool(a) if a.ndim == 0 else (a != 0).tolist()
+                sl = vals[i0:i0 + n]
+                if kind == "f":
+                    t = sum(sl)
+                    v = list(sl) if t - t == 0 else _finite_or_none(sl)
+                elif kind == "t":
+                    v = [x / 100 if x != UNKNOWN_CC else None for x in sl]  # x / 100: the double nearest x.xx
                 else:
-                    v = int(a) if a.ndim == 0 else a.astype(np.int64).tolist()
-            node = out
-            for p in k.path[:-1]:
-                node = node.setdefault(p, {})
-            node[k.path[-1]] = v
+                    v = list(sl)
+            if len(path) == 1:
+                out[path[0]] = v
+            else:
+                node = out
+                for p in path[:-1]:
+                    node = node.setdefault(p, {})
+                node[path[-1]] = v
         return out
+
+
+_MISSING = object()
 
 
 def _f32(name: str, n: int, doc: str) -> Field:
@@ -142,14 +191,16 @@ LOWSTATE = CdrType(
         _f32("dq", N, "joint velocities [rad/s]"),
         _f32("ddq", N, "joint accelerations [rad/s^2]"),
         _f32("tau_est", N, "motor torque estimates [N m]"),
-        _f32("temperature_c", N, "winding temperatures [degC] (MotorState_.temperature[1]; NaN unknown)"),
-        _f32("casing_temperature_c", N, "casing temperatures [degC] (MotorState_.temperature[0]; NaN unknown)"),
         _f32("imu_quat_wxyz", 4, "pelvis attitude, pelvis -> gravity-aligned world (w, x, y, z)"),
         _f32("imu_gyro_rad_s", 3, "pelvis angular velocity, pelvis frame [rad/s]"),
         _f32("imu_accel_m_s2", 3, "pelvis specific force, pelvis frame [m/s^2]"),
         Field("tick", "uint32", 1, "LowState_.tick or the simulated tick"),
         Field("mode_machine", "uint32", 1, "LowState_.mode_machine"),
         Field("motor_status_bits", "uint32", N, "MotorState_.motorstate (0x200 winding overheating)"),
+        Field("temperature_cc", "int16", N, "winding temperatures [0.01 degC] (MotorState_.temperature[1]; "
+              "-32768 unknown)"),
+        Field("casing_temperature_cc", "int16", N, "casing temperatures [0.01 degC] (MotorState_.temperature[0]; "
+              "-32768 unknown)"),
         Field("motor_mode", "uint8", N, "motor modes (1 enabled)"),
         Field("motor_fault", "bool", N, "the driver reports a fault"),
     ],
@@ -161,7 +212,7 @@ LOWSTATE_KEYS = (
     Key(("imu", "gyro_rad_s"), "imu_gyro_rad_s", "f"), Key(("imu", "acc_m_s2"), "imu_accel_m_s2", "f"),
     Key(("mode_machine",), "mode_machine", "i"), Key(("t_ns",), "t_ns", "i"), Key(("motor_mode",), "motor_mode", "i"),
     Key(("motor_fault",), "motor_fault", "b"), Key(("motor_status_bits",), "motor_status_bits", "i"),
-    Key(("temperature_c",), "temperature_c", "t"), Key(("casing_temperature_c",), "casing_temperature_c", "t"),
+    Key(("temperature_c",), "temperature_cc", "t"), Key(("casing_temperature_c",), "casing_temperature_cc", "t"),
 )
 
 LOWCMD = CdrType(
@@ -226,4 +277,4 @@ CODECS: dict[str, DictCodec] = {
 #: schema name -> codec (what a reader uses: the channel's schema names the type)
 BY_SCHEMA: dict[str, DictCodec] = {c.cdr.name: c for c in CODECS.values()}
 
-__all__ = ["CODECS", "BY_SCHEMA", "CdrError", "DictCodec", "Key", "LOWCMD", "LOWSTATE", "REFERENCE"]
+__all__ = ["BY_SCHEMA", "CODECS", "LOWCMD", "LOWSTATE", "REFERENCE", "CdrError", "DictCodec", "Key"]

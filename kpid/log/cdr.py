@@ -11,7 +11,7 @@ is read by Foxglove, the ``mcap`` CLI, ``@mcap/core`` and ``mcap-ros2-support`` 
 The fixed part is one numpy structured dtype with the CDR offsets (:attr:`CdrType.dtype`), so
 encoding a record is a handful of array assignments and one ``tobytes()`` — no per-number work.
 
-Field types: ``float32``, ``float64``, ``int64``, ``uint32``, ``int32``, ``uint8``, ``bool``.
+Field types: ``float32``, ``float64``, ``int64``, ``uint32``, ``int32``, ``int16``, ``uint8``, ``bool``.
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ HEADER = b"\x00\x01\x00\x00"
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 
-#: field type -> (numpy format, size and alignment in bytes)
-PRIMITIVES: dict[str, tuple[str, int]] = {
-    "float64": ("<f8", 8), "int64": ("<i8", 8), "float32": ("<f4", 4), "uint32": ("<u4", 4), "int32": ("<i4", 4),
-    "uint8": ("u1", 1), "bool": ("u1", 1),
+#: field type -> (numpy format, size and alignment in bytes, struct code)
+PRIMITIVES: dict[str, tuple[str, int, str]] = {
+    "float64": ("<f8", 8, "d"), "int64": ("<i8", 8, "q"), "float32": ("<f4", 4, "f"), "uint32": ("<u4", 4, "I"),
+    "int32": ("<i4", 4, "i"), "int16": ("<i2", 2, "h"), "uint8": ("u1", 1, "B"), "bool": ("u1", 1, "?"),
 }
 _U32 = struct.Struct("<I")
 
@@ -62,17 +62,27 @@ class CdrType:
         self.strings = tuple(strings)
         names, formats, offsets = [], [], []
         off = 0
+        sfmt = "<"
+        #: field name -> (first index, count) in the flat value tuple of :meth:`pack_values`
+        self.slices: dict[str, tuple[int, int]] = {}
+        n_vals = 0
         for f in self.fields:
             if f.type not in PRIMITIVES:
                 raise ValueError(f"{name}.{f.name}: unknown CDR field type {f.type!r} (known: {', '.join(PRIMITIVES)})")
             if f.count < 1:
                 raise ValueError(f"{name}.{f.name}: count must be >= 1, got {f.count}")
-            fmt, size = PRIMITIVES[f.type]
-            off = -(-off // size) * size
+            fmt, size, code = PRIMITIVES[f.type]
+            pad = -off % size
+            off += pad
+            sfmt += "x" * pad + (f"{f.count}{code}" if f.count > 1 else code)
+            self.slices[f.name] = (n_vals, f.count)
+            n_vals += f.count
             names.append(f.name)
             formats.append(fmt if f.count == 1 else (fmt, (f.count,)))
             offsets.append(off)
             off += size * f.count
+        self.n_values = n_vals
+        self._struct = struct.Struct(sfmt)
         dup = {n for n in names + list(self.strings) if (names + list(self.strings)).count(n) > 1}
         if dup:
             raise ValueError(f"{name}: duplicate field names {sorted(dup)}")
@@ -96,7 +106,14 @@ class CdrType:
 
     def pack(self, fixed: np.ndarray, strings: Mapping[str, str] | None = None) -> bytes:
         """One message: the header, ``fixed`` (from :meth:`empty`), then the strings (missing: empty)."""
-        out = [HEADER, fixed.tobytes()]
+        return self._with_strings([HEADER, fixed.tobytes()], strings)
+
+    def pack_values(self, values: Sequence, strings: Mapping[str, str] | None = None) -> bytes:
+        """One message from the fixed part's values flattened in field order (:attr:`slices`; the
+        fast path from Python numbers). Raises ``struct.error``/TypeError for a value of the wrong kind."""
+        return self._with_strings([HEADER, self._struct.pack(*values)], strings)
+
+    def _with_strings(self, out: list, strings: Mapping[str, str] | None) -> bytes:
         if self.strings:
             pos = self.fixed_size
             for s in self.strings:
@@ -108,12 +125,23 @@ class CdrType:
 
     def unpack(self, data: bytes | memoryview) -> tuple[np.ndarray, dict[str, str]]:
         """(fixed part as a 0-d structured array, strings) of one message; raises :class:`CdrError`."""
+        body = self._body(data)
+        fixed = np.frombuffer(body[: self.fixed_size], dtype=self.dtype, count=1).reshape(())
+        return fixed, self._strings(body)
+
+    def unpack_values(self, data: bytes | memoryview) -> tuple[tuple, dict[str, str]]:
+        """(the fixed part's values flattened in field order, strings); raises :class:`CdrError`."""
+        body = self._body(data)
+        return self._struct.unpack_from(body, 0), self._strings(body)
+
+    def _body(self, data: bytes | memoryview) -> memoryview:
         if len(data) < 4 + self.fixed_size:
             raise CdrError(f"{self.name}: {len(data)} bytes, the fixed part alone needs {4 + self.fixed_size}")
         if bytes(data[:2]) != HEADER[:2]:
             raise CdrError(f"{self.name}: encapsulation {bytes(data[:4]).hex()} is not little-endian plain CDR")
-        body = memoryview(data)[4:]
-        fixed = np.frombuffer(body[: self.fixed_size], dtype=self.dtype, count=1).reshape(())
+        return memoryview(data)[4:]
+
+    def _strings(self, body: memoryview) -> dict[str, str]:
         out: dict[str, str] = {}
         pos = self.fixed_size
         for s in self.strings:
@@ -126,4 +154,4 @@ class CdrType:
                 raise CdrError(f"{self.name}.{s}: string of length {n} does not fit or lacks its NUL")
             out[s] = bytes(body[pos : pos + n - 1]).decode("utf-8", "replace")
             pos += n
-        return fixed, out
+        return out

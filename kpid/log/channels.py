@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import copy
 import json
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Iterator, Mapping
+from typing import Any
 
 import msgspec
 
@@ -445,7 +446,7 @@ class ChannelRegistry:
     def topics(self) -> tuple[str, ...]:
         return tuple(self._specs)
 
-    def copy(self) -> "ChannelRegistry":
+    def copy(self) -> ChannelRegistry:
         return ChannelRegistry(tuple(self._specs.values()))
 
 
@@ -483,9 +484,8 @@ def default_registry(high_rate: str = "cdr") -> ChannelRegistry:
 __all__ = [
     "ADAPTATION",
     "CONTRACT",
-    "ChannelRegistry",
-    "ChannelSpec",
     "EVENTS",
+    "HIGH_RATE_ENCODINGS",
     "INTERACTION_STATE",
     "LOOP_TIMING",
     "LOWCMD",
@@ -497,8 +497,9 @@ __all__ = [
     "TOPICS",
     "WRENCH_ESTIMATE",
     "WRENCH_GROUND_TRUTH",
+    "ChannelRegistry",
+    "ChannelSpec",
     "canonical_schema_bytes",
-    "HIGH_RATE_ENCODINGS",
     "default_registry",
     "json_schemas",
     "schema_from_struct",

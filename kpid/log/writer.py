@@ -28,8 +28,9 @@ import operator
 import os
 import struct
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import msgspec
 from mcap.opcode import Opcode
@@ -37,8 +38,8 @@ from mcap.records import MessageIndex
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from kpid import __version__ as _KPID_VERSION
-from kpid.log.channels import ChannelRegistry, ChannelSpec, default_registry
 from kpid.log.cdr import HEADER as CDR_HEADER
+from kpid.log.channels import ChannelRegistry, ChannelSpec, default_registry
 from kpid.log.encoding import make_encoder
 from kpid.log.errors import LogOpenError, LogOptionError, LogWriteError
 
@@ -110,13 +111,13 @@ class _MessageAppender:
     expected ones (another mcap version), and the caller then uses ``Writer.add_message``.
     """
 
-    __slots__ = ("_chunk", "_stats", "_chunk_size", "_finalize")
+    __slots__ = ("_chunk", "_chunk_size", "_finalize", "_stats")
 
     def __init__(self, chunk, stats, chunk_size: int, finalize):
         self._chunk, self._stats, self._chunk_size, self._finalize = chunk, stats, chunk_size, finalize
 
     @classmethod
-    def of(cls, writer: Writer) -> "_MessageAppender | None":
+    def of(cls, writer: Writer) -> _MessageAppender | None:
         try:
             chunk = writer._Writer__chunk_builder  # type: ignore[attr-defined]
             stats = writer._Writer__statistics  # type: ignore[attr-defined]
@@ -138,14 +139,12 @@ class _MessageAppender:
         st, cb, t = self._stats, self._chunk, log_time
         if st.message_count == 0 or t < st.message_start_time:
             st.message_start_time = t
-        if t > st.message_end_time:
-            st.message_end_time = t
+        st.message_end_time = max(st.message_end_time, t)
         st.channel_message_counts[channel_id] += 1
         st.message_count += 1
         if cb.num_messages == 0 or t < cb.message_start_time:
             cb.message_start_time = t
-        if t > cb.message_end_time:
-            cb.message_end_time = t
+        cb.message_end_time = max(cb.message_end_time, t)
         index = cb.message_indices.get(channel_id)
         if index is None:
             index = cb.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
@@ -480,7 +479,7 @@ class McapLogWriter:
             self._close_raised = True
             raise LogWriteError(self._error_path, str(self._error)) from self._error
 
-    def __enter__(self) -> "McapLogWriter":
+    def __enter__(self) -> McapLogWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
