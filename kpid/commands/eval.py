@@ -9,7 +9,8 @@ task's metrics such as the winch's ``revolutions``, and the trial's ``params``).
 ``--log FILE.mcap`` writes the run to MCAP (one file per trial when ``--trials`` > 1:
 FILE-0.mcap, FILE-1.mcap, …). A progress line goes to stderr while it runs (with ``--jobs N``
 > 1, one line per finished trial: the trials run in N worker processes, and since each is
-deterministic in its seed the results are the same as a serial run's). Each trial also reports
+deterministic in its seed the results are the same as a serial run's; ``--ray [ADDRESS]`` runs
+them as Ray tasks, on a local Ray or a cluster, :mod:`kpid.commands.eval_ray`). Each trial also reports
 ``stages``: how many contracts it ran (the task's revisions after a stage ended short).
 
 ``--param NAME=VALUE`` (repeatable) fixes one of the task's trial parameters in every trial
@@ -47,6 +48,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="run up to N trials at once in worker processes (default 1; results are the same, in seed order)")
+    p.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                   help="run the trials as Ray tasks: on a local Ray (no ADDRESS) or an existing cluster at ADDRESS "
+                        "(e.g. ray://head:10001 or auto); needs the cluster extra (pip install 'kpid[cluster]'), and kpid "
+                        "installed on every node. Results are the same, in seed order")
     p.add_argument("--max-seconds", type=float, metavar="S",
                    help="cut each trial at S simulated seconds after its contract (default: the task's own limit)")
     add_param_arguments(p)
@@ -123,7 +128,13 @@ def run(args: argparse.Namespace) -> int:
     args.overrides, args.param_warnings = checked
     cfg = load_config(args.config)
     n = max(1, int(args.trials))
-    if args.jobs > 1 and n > 1:
+    if args.ray is not None:
+        from kpid.commands import eval_ray
+
+        results = eval_ray.run_trials(args, cfg, n)
+        if results is None:
+            return 2
+    elif args.jobs > 1 and n > 1:
         results = _run_parallel(args, n)
     else:
         results = _run_serial(args, cfg, RobotModel.from_config(cfg), n)
