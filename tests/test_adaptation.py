@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from kpid.kernel.adaptation import AdaptationParams, AdaptationStep
+from kpid.errors import SolverError
 from kpid.kernel.adaptation import qp as qp_module
 from kpid.kernel.types import HANDS, HandMotionState, ResolvedSpec, SpecDef
 
@@ -358,13 +359,13 @@ def test_feedforward_start_is_clipped_to_its_bound():
 def test_two_palms_with_separate_bands_solve_in_one_qp(monkeypatch):
     """Bimanual: both palms' bands are met by one QP call (paper: both arms in the same problem)."""
     calls = []
-    real = qp_module.qpsolvers.solve_problem
+    real = qp_module._solve_daqp
 
-    def counting(problem, solver, **kw):
-        calls.append(solver)
-        return real(problem, solver=solver, **kw)
+    def counting(layout):
+        calls.append("daqp")
+        return real(layout)
 
-    monkeypatch.setattr(qp_module.qpsolvers, "solve_problem", counting)
+    monkeypatch.setattr(qp_module, "_solve_daqp", counting)
     specs = [spec(0, hand="left", f_max=10.0), spec(1, hand="right", f_min=5.0, f_max=20.0)]
     bases = [col(0, 0, 1), col(0, -1, 0)]
     mot = {
@@ -658,20 +659,44 @@ def test_extreme_inputs_keep_parameters_in_bounds():
 
 
 def test_solver_failure_keeps_theta_and_reports(monkeypatch):
-    """A failing solver is wrapped: zero step (θ kept), status solver_failed with the error text."""
-    def boom(problem, solver, **kw):
+    """A failing solver is wrapped: zero step (θ kept), status solver_failed with the error text —
+    the direct DAQP call, and a solver reached through qpsolvers alike."""
+    def boom(*a, **kw):
         raise RuntimeError("solver exploded")
 
     specs, bases, mot = _all_kinds_case()
     res = [ResolvedSpec(s, B) for s, B in zip(specs, bases)]
     ad = make(specs)
     before = ad.render(res)
-    monkeypatch.setattr(qp_module.qpsolvers, "solve_problem", boom)
+    monkeypatch.setattr(qp_module.daqp_module(), "solve", boom)
     out = ad.step(res, mot)
     assert out.status == "solver_failed" and "solver exploded" in out.solver_error
     for h in HANDS:
         np.testing.assert_array_equal(out.theta[h].stiffness, before[h].stiffness)
     assert [sp.stiffness for sp in out.specs] == [300.0, 10.0, 300.0, 300.0]
+    # a solver reached through qpsolvers: its errors are wrapped the same way
+    monkeypatch.setattr(qp_module.qpsolvers, "solve_problem", boom)
+    with pytest.raises(SolverError, match="solver exploded"):
+        qp_module._solve_qpsolvers(ad._layout, "daqp")
+
+
+def test_the_direct_daqp_call_solves_what_qpsolvers_solves_bit_for_bit():
+    """The default path calls DAQP directly with the arrays qpsolvers would build: the same solution,
+    to the last bit, on every step of the 6-spec bench case (so results did not move with it)."""
+    from kpid.kernel.adaptation import bench
+
+    seen = []
+    real = qp_module._solve_daqp
+
+    def both(layout):
+        x = real(layout)
+        seen.append(np.array_equal(x, qp_module._solve_qpsolvers(layout, "daqp")))
+        return x
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(qp_module, "_solve_daqp", both)
+        bench.run(bench.six_spec_case, 200)
+    assert len(seen) >= 200 and all(seen)
 
 
 def test_step_times_come_from_the_injected_clock():

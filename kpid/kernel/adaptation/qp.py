@@ -144,8 +144,65 @@ def build_qp(layout, state, params, cdir) -> None:
             hv[r] = yp[0] - s.f_min
 
 
+class _DaqpBuffers:
+    """The arrays of one layout's direct DAQP call, made once (the box first, as simple bounds)."""
+
+    __slots__ = ("ms", "bupper", "blower", "sense", "A")
+
+    def __init__(self, layout):
+        ms, m = layout.lb.size, (layout.G.shape[0] if layout.n_rows else 0)
+        self.ms = ms
+        self.bupper = np.empty(ms + m)
+        self.blower = np.full(ms + m, -1e30)
+        self.sense = np.zeros(ms + m, dtype=np.intc)
+        self.A = layout.G if m else np.zeros((0, layout.q.size))
+
+
+def daqp_module():
+    """The ``daqp`` extension module (imported on first use: other solvers do not need it)."""
+    import daqp
+
+    return daqp
+
+
+def _solve_daqp(layout) -> np.ndarray:
+    """DAQP called directly with the arrays qpsolvers would build (the box as simple bounds, then
+    G z ≤ h): the same C solve, bit for bit, without qpsolvers' per-call Problem checks and copies
+    (60 → 36 µs median on the 6-spec bench problem). No warm start: it did not pay on these 14-variable
+    problems (40 µs) and would change the iterates."""
+    buf = getattr(layout, "_daqp", None)  # a layout's arrays keep their sizes for its contract's life
+    if buf is None:
+        buf = layout._daqp = _DaqpBuffers(layout)
+    ms = buf.ms
+    buf.bupper[:ms] = layout.ub
+    buf.blower[:ms] = layout.lb
+    if layout.n_rows:
+        buf.bupper[ms:] = layout.h
+    buf.sense[:] = 0
+    x, _obj, exitflag, _info = daqp_module().solve(layout.P, layout.q, buf.A, buf.bupper, buf.blower, buf.sense)
+    if exitflag <= 0 or x is None:
+        raise SolverError(f"daqp: no solution found (exit flag {exitflag})")
+    return x
+
+
 def solve(layout, solver: str) -> np.ndarray:
-    """Solve the filled QP; returns z (nz,). Raises SolverError on any failure or non-finite result."""
+    """Solve the filled QP; returns z (nz,). Raises SolverError on any failure or non-finite result.
+    ``daqp`` (the default) is called directly (:func:`_solve_daqp`); any other solver through qpsolvers."""
+    if solver == "daqp":
+        try:
+            z = np.asarray(_solve_daqp(layout), dtype=float)
+        except SolverError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - solver errors of any kind
+            raise SolverError(f"daqp: {type(exc).__name__}: {exc}") from exc
+    else:
+        z = _solve_qpsolvers(layout, solver)
+    if z.shape != (layout.nz,) or not np.all(np.isfinite(z)):
+        raise SolverError(f"{solver}: non-finite or misshapen solution")
+    return z
+
+
+def _solve_qpsolvers(layout, solver: str) -> np.ndarray:
     G = layout.G if layout.n_rows else None
     h = layout.h if layout.n_rows else None
     try:
@@ -155,7 +212,4 @@ def solve(layout, solver: str) -> np.ndarray:
         raise SolverError(f"{solver}: {type(exc).__name__}: {exc}") from exc
     if not sol.found or sol.x is None:
         raise SolverError(f"{solver}: no solution found")
-    z = np.asarray(sol.x, dtype=float)
-    if z.shape != (layout.nz,) or not np.all(np.isfinite(z)):
-        raise SolverError(f"{solver}: non-finite or misshapen solution")
-    return z
+    return np.asarray(sol.x, dtype=float)
