@@ -7,13 +7,21 @@
 - ``reference/left|right`` (subscriber): validated targets into the ``ref_<hand>`` slots.
 - ``state`` (publisher, 100 Hz): InteractionState from the slots; ``events``: every event of
   every process (drained from their event rings).
-- ``status`` (queryable): :func:`kpid.daemon.views.status`.
-- ``mode/*`` (queryables): relayed to the supervisor (``mode_req`` slot), answered with its
-  reply (``mode_rep``) as a ModeReply.
+- ``status`` (queryable): :func:`kpid.daemon.views.status`, answered by :data:`STATUS_WORKERS`
+  threads from one snapshot recomputed at most every :data:`STATUS_MAX_AGE_S` (sooner when the
+  mode or the impedance process's info changed), so N clients do not cost N computations.
+- ``mode/*`` (queryables): queued (at most :data:`MODE_QUEUE_MAX` unanswered; one more is refused
+  at once with ``busy: N mode requests pending``) and relayed in order, one at a time, to the
+  supervisor (``mode_req`` slot), answered with its reply (``mode_rep``) as a ModeReply. A run
+  of identical commands queued behind one costs two executions, not one each: the first answers
+  the first request, a second one (the command repeated: what each of them would have got,
+  e.g. ``already holding``) answers all the others (:class:`ModeQueue`).
 - ``alive``: liveliness token, declared once the daemon is ready.
 
 Queries are served from worker threads (the queryables' own channels), so no Zenoh callback and
-no loop ever waits; the 100 Hz publishing loop reads only shared memory.
+no loop ever waits; the 100 Hz publishing loop reads only shared memory. The request threads run
+at nice :data:`REQUEST_NICE` (the gateway is on the normal scheduler, the loops on SCHED_FIFO where
+permitted; where not, a request flood still yields to the loops and to the 100 Hz state).
 """
 
 from __future__ import annotations
@@ -32,6 +40,15 @@ from kpid.daemon.proc import Child
 from kpid.daemon.views import RateMeter, interaction_state, status, versions
 
 MODE_REPLY_TIMEOUT_S = 60.0
+#: mode requests waiting for their answer (queued or being executed) at most; beyond: refused as busy
+MODE_QUEUE_MAX = 64
+#: status snapshots are at most this old [s] (recomputed sooner when the mode or imp_info changes)
+STATUS_MAX_AGE_S = 0.1
+STATUS_WORKERS = 4
+#: the nice value of the request-serving threads (Linux: per thread)
+REQUEST_NICE = 5
+#: how often the mode relay looks for the supervisor's reply [s]
+MODE_POLL_S = 0.001
 _KEEP_CONTRACTS = 8
 
 
@@ -82,8 +99,84 @@ def sendable_reply(reply):
     return SubmitReply(accepted=reply.accepted, id=ident, errors=errors)
 
 
+class ModeQueue:
+    """The gateway's mode requests waiting for an answer, in arrival order, at most ``limit``.
+
+    ``offer(cmd, item)`` queues (None) or refuses (the reason: ``busy: N mode requests pending``;
+    ``daemon is stopping`` once closed). The one worker thread takes the first request
+    (:meth:`next`), has it executed, then takes every request queued right behind it with the same
+    command (:meth:`take_same`: one more execution answers them all, since a mode command repeated
+    is what the first left behind, e.g. ``hold`` then ``already holding``), and calls :meth:`done`
+    for each request answered. Requests taken count against ``limit`` until done."""
+
+    def __init__(self, limit: int):
+        from collections import deque
+
+        if int(limit) < 1:
+            raise ValueError(f"ModeQueue limit {limit!r}: must be at least 1")
+        self.limit = int(limit)
+        self._q = deque()
+        self._cv = threading.Condition()
+        self.outstanding = 0  # queued + taken, not yet answered
+        self.closed = False
+        self.refused = 0
+
+    def offer(self, cmd: str, item) -> str | None:
+        with self._cv:
+            if self.closed:
+                return "daemon is stopping"
+            if self.outstanding >= self.limit:
+                self.refused += 1
+                return f"busy: {self.outstanding} mode requests pending (at most {self.limit}); try again"
+            self._q.append((cmd, item))
+            self.outstanding += 1
+            self._cv.notify()
+            return None
+
+    def next(self, timeout: float | None = None):
+        """The first queued (cmd, item); None when closed (or nothing came within ``timeout``)."""
+        with self._cv:
+            if not self._cv.wait_for(lambda: self._q or self.closed, timeout):
+                return None
+            if self.closed:
+                return None
+            return self._q.popleft()
+
+    def take_same(self, cmd: str) -> list:
+        """Every item queued at the front with command ``cmd`` (removed)."""
+        out = []
+        with self._cv:
+            while self._q and self._q[0][0] == cmd:
+                out.append(self._q.popleft()[1])
+        return out
+
+    def done(self, n: int = 1) -> None:
+        with self._cv:
+            self.outstanding = max(0, self.outstanding - n)
+
+    def close(self) -> list:
+        """Stop: refuse from now on; returns the items still queued (to be answered as stopping)."""
+        with self._cv:
+            self.closed = True
+            left = [item for _, item in self._q]
+            self._q.clear()
+            self._cv.notify_all()
+            return left
+
+
+def lower_thread_priority(nice: int = REQUEST_NICE) -> None:
+    """This thread at nice ``nice`` (Linux: setpriority on the thread id; best effort)."""
+    import os
+
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), int(nice))
+    except (OSError, AttributeError):  # best effort
+        pass
+
+
 class GatewayChild(Child):
     name = "gateway"
+    _mode_lock = threading.Lock()
 
     def run(self) -> int:
         import zenoh
@@ -117,8 +210,8 @@ class GatewayChild(Child):
         qs = {"submit": session.declare_queryable(keys.contract_submit),
               "status": session.declare_queryable(keys.status),
               "mode": session.declare_queryable(keys.mode_any)}
-        workers = [threading.Thread(target=self._serve, args=(qs[n], fn), name=f"gw-{n}", daemon=True)
-                   for n, fn in (("submit", self._q_submit), ("status", self._q_status), ("mode", self._q_mode))]
+        workers = [threading.Thread(target=self._serve, args=(qs["submit"], self._q_submit), name="gw-submit", daemon=True)]
+        workers += self._request_workers(qs)
         for w in workers:
             w.start()
         self.realtime()
@@ -164,6 +257,7 @@ class GatewayChild(Child):
                         shm_files = held
                         sh.zenoh_shm.write(json.dumps(held[:100]).encode())  # ~40 bytes each: well inside the slot
         finally:
+            self._stop_mode_queue()
             for obj in [token, *subs]:
                 try:
                     if obj is not None:
@@ -175,8 +269,9 @@ class GatewayChild(Child):
 
     # -- helpers -----------------------------------------------------------------------------
     def mode(self) -> str:
-        self.sh.imp.read()
-        code = self.sh.imp.local.get_int("mode")
+        with self._mode_lock:  # the loop thread and the request threads share sh.imp.local
+            self.sh.imp.read()
+            code = self.sh.imp.local.get_int("mode")
         if self.ctl.get_int("damp_override") or self.ctl.get_int("fault_active"):
             return "fault"
         from kpid.wire import MODES
@@ -193,7 +288,9 @@ class GatewayChild(Child):
         self.contracts[seq] = got[2]
         return got[2]
 
-    def _serve(self, queryable, fn) -> None:
+    def _serve(self, queryable, fn, nice: int | None = None) -> None:
+        if nice is not None:
+            lower_thread_priority(nice)
         while True:
             try:
                 q = queryable.recv()
@@ -326,9 +423,38 @@ class GatewayChild(Child):
             slot.publish()
 
     # -- status and mode -----------------------------------------------------------------------
+    def _request_workers(self, qs) -> list:
+        """The threads serving status (:data:`STATUS_WORKERS`, one queryable) and mode requests (one
+        receiving into :class:`ModeQueue`, one executing in order)."""
+        self.mode_q = ModeQueue(MODE_QUEUE_MAX)
+        self._status_lock = threading.Lock()
+        self._status_snap = None  # (monotonic s, (mode, imp_info seq), bytes)
+        ws = [threading.Thread(target=self._serve, args=(qs["status"], self._q_status, REQUEST_NICE),
+                               name=f"gw-status-{i}", daemon=True) for i in range(STATUS_WORKERS)]
+        ws.append(threading.Thread(target=self._serve_mode, args=(qs["mode"],), name="gw-mode", daemon=True))
+        self._mode_worker_thread = threading.Thread(target=self._mode_worker, name="gw-mode-exec", daemon=True)
+        return [*ws, self._mode_worker_thread]
+
     def _q_status(self, q) -> None:
+        q.reply(self.keys.status, self._status_bytes())
+
+    def _status_bytes(self) -> bytes:
+        """The encoded Status: the snapshot when it is under :data:`STATUS_MAX_AGE_S` old and the mode
+        and the impedance process's info are what it was made from, else a new one (one thread
+        computes, the others waiting for it take the same)."""
         from kpid.wire import encode
 
+        mode = self.mode()
+        key = (mode, self.sh.imp_info.seq)
+        with self._status_lock:
+            snap = self._status_snap
+            if snap is not None and snap[1] == key and time.monotonic() - snap[0] < STATUS_MAX_AGE_S:
+                return snap[2]
+            data = encode(self._status_now(mode))
+            self._status_snap = (time.monotonic(), key, data)
+            return data
+
+    def _status_now(self, mode: str):
         sh = self.sh
         _, info = sh.imp_info.read_bytes()
         imp = json.loads(info) if info else {}
@@ -341,21 +467,55 @@ class GatewayChild(Child):
         except ValueError:
             binfo = {}
         rec = getattr(self, "_status_lowstate", None)
-        if rec is None:  # this query thread's own copy (the loop thread refreshes sh.lowstate.local)
+        if rec is None:  # the status threads' own copy (the loop thread refreshes sh.lowstate.local)
             rec = self._status_lowstate = L.LOWSTATE.record()
         temps = rec["temperature_c"] if sh.lowstate.slot.read_record(rec) > 0 else None
-        st = status(self.cfg, sh, self.mode(), cid, self.rates, self.started_ns, self.spec.model_label, log_file, self.vers,
-                    binfo, temps, streams=imp.get("streams"), references_invalid=self.refs_dropped)
-        q.reply(self.keys.status, encode(st))
+        return status(self.cfg, sh, mode, cid, self.rates, self.started_ns, self.spec.model_label, log_file, self.vers,
+                      binfo, temps, streams=imp.get("streams"), references_invalid=self.refs_dropped)
+
+    def _mode_reply(self, q, key: str, ok: bool, mode: str, reason: str | None) -> None:
+        from kpid.wire import ModeReply, encode
+
+        try:
+            q.reply(key, encode(ModeReply(ok=ok, mode=mode, reason=reason)))
+        except Exception:  # noqa: BLE001, S110 - the client went away, or the session is closing
+            pass
+        finally:
+            try:
+                q.drop()
+            except Exception:  # noqa: BLE001, S110
+                pass
+
+    def _serve_mode(self, queryable) -> None:
+        """Receive mode requests: a bad one is answered at once, a good one queued (or refused when
+        :data:`MODE_QUEUE_MAX` wait already); never waits for the supervisor."""
+        lower_thread_priority()
+        while True:
+            try:
+                q = queryable.recv()
+            except Exception:  # noqa: BLE001 - undeclared at shutdown
+                return
+            try:
+                self._q_mode(q)
+            except Exception as exc:  # noqa: BLE001 - a bad query must not kill the gateway
+                try:
+                    q.reply_err(json.dumps({"error": str(exc)}).encode())
+                except Exception:  # noqa: BLE001, S110
+                    pass
+                try:
+                    q.drop()
+                except Exception:  # noqa: BLE001, S110
+                    pass
 
     def _q_mode(self, q) -> None:
+        """Check and queue one mode request (answered here when bad or refused, else by :meth:`_mode_worker`)."""
         from kpid.errors import ValidationError
-        from kpid.wire import ModeCommand, ModeReply, decode, encode
+        from kpid.wire import ModeCommand, decode
 
         key = str(q.key_expr)
         cmd = self.keys.parse_mode_command(key)
         if cmd is None:
-            q.reply(key, encode(ModeReply(ok=False, mode=self.mode(), reason=f"unknown mode command key {key!r}")))
+            self._mode_reply(q, key, False, self.mode(), f"unknown mode command key {key!r}")
             return
         data = _payload(q)
         reason = None
@@ -363,26 +523,70 @@ class GatewayChild(Child):
             try:
                 reason = decode(data, ModeCommand).reason
             except ValidationError as e:
-                q.reply(key, encode(ModeReply(ok=False, mode=self.mode(),
-                                              reason="bad ModeCommand payload: " + "; ".join(f"{p}: {r}" for p, r in e.issues))))
+                self._mode_reply(q, key, False, self.mode(),
+                                 "bad ModeCommand payload: " + "; ".join(f"{p}: {r}" for p, r in e.issues))
                 return
+        refused = self.mode_q.offer(cmd, (q, key, reason))
+        if refused is not None:
+            self._mode_reply(q, key, False, self.mode(), refused)
+
+    def _mode_worker(self) -> None:
+        """Execute the queued mode requests in order: the first alone, then every identical one
+        queued right behind it with one more execution (:class:`ModeQueue`)."""
+        lower_thread_priority()
+        mq = self.mode_q
+        while True:
+            head = mq.next()
+            if head is None:
+                return
+            cmd, item = head
+            self._execute_mode(cmd, [item])
+            same = mq.take_same(cmd)
+            if same:
+                self._execute_mode(cmd, same)
+
+    def _execute_mode(self, cmd: str, items: list) -> None:
+        """One execution of ``cmd``; its reply answers every request of ``items``."""
+        try:
+            rep = self._relay_mode(cmd, items[0][2])
+        except Exception as exc:  # noqa: BLE001 - answer rather than leave the clients waiting
+            rep = {"ok": False, "mode": self.mode(),
+                   "reason": f"the request could not be relayed ({type(exc).__name__}: {exc})"}
+        for q, key, _ in items:
+            self._mode_reply(q, key, bool(rep["ok"]), rep["mode"], rep.get("reason"))
+        self.mode_q.done(len(items))
+
+    def _relay_mode(self, cmd: str, reason: str | None) -> dict:
+        """One mode command through the supervisor: its reply {ok, mode, reason}."""
         self.req_seq = max(self.req_seq, self._last_req_seq()) + 1
         seq = self.req_seq
         self.sh.mode_req.write(json.dumps({"seq": seq, "cmd": cmd, "reason": reason}).encode())
         t_end = time.monotonic() + MODE_REPLY_TIMEOUT_S
-        rep = None
+        seen = 0
         while time.monotonic() < t_end:
-            _, data = self.sh.mode_rep.read_bytes()
+            if self.mode_q.closed:
+                return {"ok": False, "mode": self.mode(), "reason": "daemon is stopping"}
+            s, data = self.sh.mode_rep.read_bytes(seen)
             if data:
+                seen = s
                 r = json.loads(data)
                 if r.get("seq") == seq:
-                    rep = r
-                    break
-            time.sleep(0.002)
-        if rep is None:
-            q.reply(key, encode(ModeReply(ok=False, mode=self.mode(), reason="the supervisor did not answer in time")))
+                    return {"ok": bool(r["ok"]), "mode": r["mode"], "reason": r.get("reason")}
+            time.sleep(MODE_POLL_S)
+        return {"ok": False, "mode": self.mode(), "reason": "the supervisor did not answer in time"}
+
+    def _stop_mode_queue(self) -> None:
+        """At shutdown: every request still queued gets ``daemon is stopping``; the worker ends."""
+        mq = getattr(self, "mode_q", None)
+        if mq is None:
             return
-        q.reply(key, encode(ModeReply(ok=bool(rep["ok"]), mode=rep["mode"], reason=rep.get("reason"))))
+        left = mq.close()
+        for q, key, _ in left:
+            self._mode_reply(q, key, False, self.mode(), "daemon is stopping")
+        mq.done(len(left))
+        w = getattr(self, "_mode_worker_thread", None)
+        if w is not None and w.is_alive():
+            w.join(1.0)
 
     def _last_req_seq(self) -> int:
         _, data = self.sh.mode_req.read_bytes()

@@ -51,6 +51,7 @@ CHILDREN: tuple[str, ...] = ("logger", "backend", "estimator", "adaptation", "im
 READY_TIMEOUT_S = 180.0
 RESTART_TIMEOUT_S = 90.0
 PERIOD_S = 0.005
+REQUEST_PERIOD_S = 0.001  # the period while a mode request is in hand (its answer is due within a tick or two)
 FORKSERVER_PRELOAD = ["kpid.daemon.forkserver_name", "kpid.daemon.children"]
 #: the gateway and the logger are restarted when silent this long [s] (the logger beats after each ring it
 #: empties: silent means not running at all; restarting a merely slow logger would only split the log)
@@ -371,18 +372,29 @@ class Supervisor:
 
     # -- mode requests ---------------------------------------------------------------------------
     def _poll_requests(self) -> None:
+        """Step the mode request in hand (:meth:`_handle`); when it is done, or none was in hand,
+        take the gateway's next one and run its first step now (a command reaches the impedance
+        process in the iteration the request is seen; while one is in hand the supervisor checks
+        every :data:`REQUEST_PERIOD_S`, so a plain command is answered in a few ms)."""
         if self._req is not None:
             try:
                 next(self._req)
+                return
             except StopIteration:
                 self._req = None
-            return
         s, data = self.sh.mode_req.read_bytes(self._req_seen)
         if data is None or s <= self._req_seen:
             return
         self._req_seen = s
-        req = json.loads(data)
+        try:
+            req = json.loads(data)
+        except ValueError:
+            return  # a torn or foreign write: the gateway times out and says so
         self._req = self._handle(req)
+        try:
+            next(self._req)
+        except StopIteration:
+            self._req = None
 
     def _reply(self, seq: int, ok: bool, mode: str, reason: str | None) -> None:
         self.sh.mode_rep.write(json.dumps({"seq": seq, "ok": ok, "mode": mode, "reason": reason}).encode())
@@ -559,11 +571,12 @@ class Supervisor:
         """Wait :data:`PERIOD_S`, or less: until a running child process exits (its sentinel), so a
         death is seen as a death the moment the kernel reports it, not at the next period (and
         never first as a silence). Children already known dead or failed are not waited on."""
+        period = REQUEST_PERIOD_S if self._req is not None else PERIOD_S
         sentinels = [p.sentinel for n, p in self.procs.items() if n not in self.failed and p.is_alive()]
         if sentinels:
-            _wait_sentinels(sentinels, timeout=PERIOD_S)
+            _wait_sentinels(sentinels, timeout=period)
         else:
-            time.sleep(PERIOD_S)
+            time.sleep(period)
 
     def exit_code(self) -> int:
         """0, or 1 for a demo run that ended in fault (the demo did not finish the way it should)."""
