@@ -109,6 +109,7 @@ class Supervisor:
         #: every fault of the run as (seconds since ready, text), for the summary
         self.faults: list[tuple[float, str]] = []
         self._why: dict[str, str] = {}
+        self._stopped: set[str] = set()  # children seen gone while stopping (:meth:`_stop_watch`)
         self._info_seq = 0
         self._imp_faults = 0
         self.t_ready = time.monotonic()
@@ -297,6 +298,12 @@ class Supervisor:
                 continue
             row = self.sh.beat_row(name)
             alive = p.is_alive()
+            if name in L.LOOPS and self.stop_reason is not None:
+                # stopping (a signal came while this check ran): a loop that stops beating or exits 0
+                # is stopping too, not a fault; one that crashes still is
+                if not alive and p.exitcode not in (0, None):
+                    self._fault(name, "process died", now, p.exitcode)
+                continue
             if name in L.LOOPS:
                 why = None if not alive else self._silent(name, row, now, sim_now)
                 if alive and why is None:
@@ -629,11 +636,12 @@ class Supervisor:
         self._write_ctl(shutdown=L.DAMP)
         t_end = time.monotonic() + 0.3
         while time.monotonic() < t_end:  # until the backend applied a damping command
-            self._beat()
+            self._stop_watch(self._beat())
             self.sh.backend.read()
             if self.sh.backend.local.get_int("damping_applied_ns") >= now or not self._alive("backend"):
                 break
             time.sleep(0.002)
+        self._stop_watch(self._beat())
         self._write_ctl(shutdown=L.STOP)
         for name in self._children():
             if name == "logger":
@@ -671,9 +679,44 @@ class Supervisor:
             return
         t_end = time.monotonic() + timeout
         while p.is_alive() and time.monotonic() < t_end:
-            self._beat()
+            self._stop_watch(self._beat())
             p.join(0.02)
         if p.is_alive():
             p.kill()
             p.join(2)
+            self._stop_fault(name, f"did not stop within {timeout:g} s (killed)", time.monotonic_ns(), None)
+        self._stop_watch(time.monotonic_ns())
+
+    def _stop_watch(self, now: int) -> None:
+        """While stopping: a child that exits 0 or stops beating is doing what it was told (a clean
+        stop is not a fault), but one that dies otherwise (a crash, a signal) is reported."""
+        for name, p in list(self.procs.items()):
+            if name in self.failed or name in self._stopped or p.is_alive():
+                continue
+            self._stopped.add(name)
+            if p.exitcode not in (0, None):
+                self._stop_fault(name, "process died", now, p.exitcode)
+
+    def _stop_fault(self, name: str, what: str, now: int, exitcode) -> None:
+        """A real fault while stopping: printed, in the summary, a ``fault`` event (the logger runs
+        until FINAL); a dead impedance process during the damping phase hands damping to the backend."""
+        self._stopped.add(name)
+        if name in self.failed:
+            return
+        self.failed.add(name)
+        detail = f" (exit code {exitcode})" if exitcode is not None else ""
+        self._why[name] = f"{what}{detail}"
+        self.faults.append((time.monotonic() - self.t_ready, f"the {name} {what}{detail} while stopping"))
+        if name == "impedance" and self._ctl.get_int("shutdown") == L.DAMP:
+            self._write_ctl(damp_override=1, override_since_ns=now)
+        try:
+            self.events.emit("fault", now, None, f"{name} {what} while stopping",
+                             {"source": "supervisor", "process": name, "noticed_ns": now, "exit_code": exitcode,
+                              "stopping": True, "code": what})
+        except Exception:  # noqa: BLE001, S110 - the report must not stop the shutdown
+            pass
+        if not self.quiet and name in L.LOOPS:
+            print(f"kpid: FAULT while stopping: the {name} {what}{detail}", file=self.out, flush=True)
+        elif not self.quiet:
+            print(f"kpid: the {name} process {what}{detail} while stopping", file=self.out, flush=True)
 
