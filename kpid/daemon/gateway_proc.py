@@ -13,9 +13,10 @@
 - ``mode/*`` (queryables): queued (at most :data:`MODE_QUEUE_MAX` unanswered; one more is refused
   at once with ``busy: N mode requests pending``) and relayed in order, one at a time, to the
   supervisor (``mode_req`` slot), answered with its reply (``mode_rep``) as a ModeReply. A run
-  of identical commands queued behind one costs two executions, not one each: the first answers
-  the first request, a second one (the command repeated: what each of them would have got,
-  e.g. ``already holding``) answers all the others (:class:`ModeQueue`).
+  of identical commands costs two executions, not one each: the first answers the first request,
+  a second one (the command repeated: what each of them would have got, e.g. ``already
+  holding``) answers all the others queued by then, and while the same command keeps coming each
+  further execution answers every one queued since (:class:`ModeQueue`, :meth:`_mode_worker`).
 - ``alive``: liveliness token, declared once the daemon is ready.
 
 Queries are served from worker threads (the queryables' own channels), so no Zenoh callback and
@@ -535,15 +536,19 @@ class GatewayChild(Child):
         queued right behind it with one more execution (:class:`ModeQueue`)."""
         lower_thread_priority()
         mq = self.mode_q
+        last = None  # the command executed last: executed again, it answers as a repeat
         while True:
             head = mq.next()
             if head is None:
                 return
             cmd, item = head
-            self._execute_mode(cmd, [item])
-            same = mq.take_same(cmd)
-            if same:
-                self._execute_mode(cmd, same)
+            if cmd != last:  # the first of a run: its own answer (e.g. the mode change)
+                self._execute_mode(cmd, [item])
+                last, batch = cmd, mq.take_same(cmd)
+            else:  # right behind the same command: answered with the others queued behind it
+                batch = [item, *mq.take_same(cmd)]
+            if batch:
+                self._execute_mode(cmd, batch)
 
     def _execute_mode(self, cmd: str, items: list) -> None:
         """One execution of ``cmd``; its reply answers every request of ``items``."""

@@ -19,11 +19,15 @@
   a summary: every fault it saw, the simulator's time against the wall clock, the demo's
   outcome. A demo run that ends in fault exits 1.
 - Relays mode commands (gateway -> ``mode_req``) to the impedance process (``ctl.mode_cmd``)
-  and answers (``mode_rep``). ``reset`` first restarts every dead or silent process and clears
-  the supervisor's fault, then resets the impedance process (fault -> hold).
+  and answers (``mode_rep``): a request's first step runs in the iteration it is seen, and while
+  one is in hand the supervisor checks every 1 ms (the gateway queues the rest, one at a time).
+  ``reset`` first restarts every dead or silent process and clears the supervisor's fault, then
+  resets the impedance process (fault -> hold).
 - Shutdown (SIGTERM, SIGINT, ``--duration``): arms to damping (phase DAMP, until the backend
   applied it), loops and gateway stop (STOP), the logger drains and closes the file (FINAL);
-  exit 0.
+  exit 0. A clean stop is not a fault: once stopping, a child that stops beating or exits 0 is
+  doing as told; one that crashes, or does not stop within its join timeout (killed), is reported
+  as a fault "while stopping" (printed, in the summary, a ``fault`` event).
 """
 
 from __future__ import annotations
