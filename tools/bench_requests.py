@@ -61,6 +61,15 @@ def misses(c: Client, prefix: str) -> dict[str, int]:
     return {n: int(v.get("deadline_misses", 0)) for n, v in st.get("loops", {}).items()}
 
 
+def ensure_hold(c: Client, prefix: str, notes: list[str], phase: str) -> None:
+    """Start a phase from hold: a busy machine can starve a loop into a fault (noted, then reset)."""
+    mode = c.get(f"{prefix}/status")["mode"]
+    if mode == "hold":
+        return
+    rep = c.get(f"{prefix}/mode/{'reset' if mode == 'fault' else 'enable'}", timeout=120.0)
+    notes.append(f"before {phase}: {mode} -> {rep.get('mode')} ({rep.get('reason') or 'ok'})")
+
+
 def figures(lat_s: list[float], n_sent: int, n_refused: int, n_err: int, window_s: float) -> dict:
     a = np.asarray(lat_s) * 1e3
     return {"sent": n_sent, "replies": len(lat_s), "refused": n_refused, "errors": n_err,
@@ -188,6 +197,8 @@ def main() -> int:
         while main_c.get(P + "/status")["mode"] != "hold" and time.monotonic() < t_end:
             time.sleep(0.2)
         time.sleep(2.0)  # warm-up
+        notes: list[str] = []
+        res["notes"] = notes
         m0 = misses(main_c, P)
         time.sleep(args.window)
         m1 = misses(main_c, P)
@@ -195,6 +206,7 @@ def main() -> int:
         res["quiet"] = {"impedance_misses": quiet, "misses": {k: m1[k] - m0.get(k, 0) for k in m1}}
 
         clients = [Client(zenoh, port) for _ in range(max(args.mode_clients, args.status_clients))]
+        ensure_hold(main_c, P, notes, "the mode flood")
         m0 = misses(main_c, P)
         res["mode"] = mode_flood(clients[:args.mode_clients], P, commands, args.mode_total, args.window)
         m1 = misses(main_c, P)
@@ -202,6 +214,7 @@ def main() -> int:
         res["mode"]["impedance_misses_added"] = res["mode"]["impedance_misses"] - quiet
         res["mode_after"] = main_c.get(P + "/status")["mode"]
 
+        ensure_hold(main_c, P, notes, "the status flood")
         m0 = misses(main_c, P)
         res["status"] = status_flood(clients[:args.status_clients], P, args.window)
         m1 = misses(main_c, P)
@@ -231,6 +244,8 @@ def main() -> int:
               f"errors {r['errors']}, no reply {r['no_reply']}; latency p50 {r['p50_ms']} ms, p99 {r['p99_ms']} ms, "
               f"max {r['max_ms']} ms; impedance misses {r['impedance_misses']} (added {r['impedance_misses_added']:+d})")
     print(f"mode answers: {res['mode'].get('answers')}; mode after: {res['mode_after']}")
+    if res.get("notes"):
+        print("the machine faulted the daemon: " + "; ".join(res["notes"]))
     print(f"stop (SIGTERM): exit {res['stop']['exit_code']}, FAULT in output: {res['stop']['fault_in_output']}"
           + (f" {res['stop']['fault_lines']}" if res["stop"]["fault_lines"] else ""))
     if args.json:
