@@ -429,7 +429,7 @@ class GatewayChild(Child):
         receiving into :class:`ModeQueue`, one executing in order)."""
         self.mode_q = ModeQueue(MODE_QUEUE_MAX)
         self._status_lock = threading.Lock()
-        self._status_snap = None  # (monotonic s, (mode, imp_info seq), bytes)
+        self._status_snap = None  # (monotonic s, (mode, imp_info seq, references dropped), bytes)
         ws = [threading.Thread(target=self._serve, args=(qs["status"], self._q_status, REQUEST_NICE),
                                name=f"gw-status-{i}", daemon=True) for i in range(STATUS_WORKERS)]
         ws.append(threading.Thread(target=self._serve_mode, args=(qs["mode"],), name="gw-mode", daemon=True))
@@ -440,13 +440,13 @@ class GatewayChild(Child):
         q.reply(self.keys.status, self._status_bytes())
 
     def _status_bytes(self) -> bytes:
-        """The encoded Status: the snapshot when it is under :data:`STATUS_MAX_AGE_S` old and the mode
-        and the impedance process's info are what it was made from, else a new one (one thread
-        computes, the others waiting for it take the same)."""
+        """The encoded Status: the snapshot when it is under :data:`STATUS_MAX_AGE_S` old and the mode,
+        the impedance process's info and the dropped-reference count are what it was made from, else
+        a new one (one thread computes, the others waiting for it take the same)."""
         from kpid.wire import encode
 
         mode = self.mode()
-        key = (mode, self.sh.imp_info.seq)
+        key = (mode, self.sh.imp_info.seq, self.refs_dropped)
         with self._status_lock:
             snap = self._status_snap
             if snap is not None and snap[1] == key and time.monotonic() - snap[0] < STATUS_MAX_AGE_S:
