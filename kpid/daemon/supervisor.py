@@ -20,7 +20,8 @@
   outcome. A demo run that ends in fault exits 1.
 - Relays mode commands (gateway -> ``mode_req``) to the impedance process (``ctl.mode_cmd``)
   and answers (``mode_rep``): a request's first step runs in the iteration it is seen, and while
-  one is in hand the supervisor checks every 1 ms (the gateway queues the rest, one at a time).
+  its command is with the impedance process the supervisor checks every 1 ms (the gateway queues
+  the other requests and sends them one at a time).
   ``reset`` first restarts every dead or silent process and clears the supervisor's fault, then
   resets the impedance process (fault -> hold).
 - Shutdown (SIGTERM, SIGINT, ``--duration``): arms to damping (phase DAMP, until the backend
@@ -55,7 +56,7 @@ CHILDREN: tuple[str, ...] = ("logger", "backend", "estimator", "adaptation", "im
 READY_TIMEOUT_S = 180.0
 RESTART_TIMEOUT_S = 90.0
 PERIOD_S = 0.005
-REQUEST_PERIOD_S = 0.001  # the period while a mode request is in hand (its answer is due within a tick or two)
+REQUEST_PERIOD_S = 0.001  # the period while a mode command is with the impedance process (answer due in a tick or two)
 FORKSERVER_PRELOAD = ["kpid.daemon.forkserver_name", "kpid.daemon.children"]
 #: the gateway and the logger are restarted when silent this long [s] (the logger beats after each ring it
 #: empties: silent means not running at all; restarting a merely slow logger would only split the log)
@@ -104,6 +105,7 @@ class Supervisor:
         self.arena: Arena | None = None
         self._req = None
         self._req_seen = 0
+        self._req_fast = False  # a mode command is with the impedance process: check every REQUEST_PERIOD_S
         self._pending_override_event = None
         self._last_print = 0.0
         self._progress_len = 0
@@ -385,7 +387,7 @@ class Supervisor:
     def _poll_requests(self) -> None:
         """Step the mode request in hand (:meth:`_handle`); when it is done, or none was in hand,
         take the gateway's next one and run its first step now (a command reaches the impedance
-        process in the iteration the request is seen; while one is in hand the supervisor checks
+        process in the iteration the request is seen; while it is there the supervisor checks
         every :data:`REQUEST_PERIOD_S`, so a plain command is answered in a few ms)."""
         if self._req is not None:
             try:
@@ -445,15 +447,19 @@ class Supervisor:
         cs = self._ctl.get_int("mode_cmd_seq") + 1
         self._write_ctl(mode_cmd_seq=cs, mode_cmd=L.CMD_CODE[cmd])
         t_end = time.monotonic() + 5.0
-        while time.monotonic() < t_end:
-            yield
-            _, data = self.sh.imp_info.read_bytes()
-            info = json.loads(data) if data else {}
-            if info.get("mode_cmd_seq", 0) >= cs:
-                mode = "fault" if self._ctl.get_int("fault_active") else info.get("mode", "idle")
-                self._reply(seq, bool(info.get("mode_cmd_ok")), mode, info.get("mode_cmd_reason"))
-                return
-        self._reply(seq, False, self._mode(), "the impedance process did not answer")
+        self._req_fast = True  # the answer is due within an impedance tick or two: look every 1 ms
+        try:
+            while time.monotonic() < t_end:
+                yield
+                _, data = self.sh.imp_info.read_bytes()
+                info = json.loads(data) if data else {}
+                if info.get("mode_cmd_seq", 0) >= cs:
+                    mode = "fault" if self._ctl.get_int("fault_active") else info.get("mode", "idle")
+                    self._reply(seq, bool(info.get("mode_cmd_ok")), mode, info.get("mode_cmd_reason"))
+                    return
+            self._reply(seq, False, self._mode(), "the impedance process did not answer")
+        finally:
+            self._req_fast = False
 
     # -- progress ----------------------------------------------------------------------------------
     def _clear_progress(self) -> None:
@@ -582,7 +588,7 @@ class Supervisor:
         """Wait :data:`PERIOD_S`, or less: until a running child process exits (its sentinel), so a
         death is seen as a death the moment the kernel reports it, not at the next period (and
         never first as a silence). Children already known dead or failed are not waited on."""
-        period = REQUEST_PERIOD_S if self._req is not None else PERIOD_S
+        period = REQUEST_PERIOD_S if self._req is not None and self._req_fast else PERIOD_S
         sentinels = [p.sentinel for n, p in self.procs.items() if n not in self.failed and p.is_alive()]
         if sentinels:
             _wait_sentinels(sentinels, timeout=period)
