@@ -24,9 +24,9 @@ import pytest
 zenoh = pytest.importorskip("zenoh")
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_daemon import Daemon  # noqa: E402
+from test_daemon import Daemon
 
-from kpid.daemon.gateway_proc import MODE_QUEUE_MAX  # noqa: E402
+from kpid.daemon.gateway_proc import MODE_QUEUE_MAX
 
 HANG_S = 120.0  # a reply that has not come by then is a hang
 
