@@ -19,11 +19,16 @@
   a summary: every fault it saw, the simulator's time against the wall clock, the demo's
   outcome. A demo run that ends in fault exits 1.
 - Relays mode commands (gateway -> ``mode_req``) to the impedance process (``ctl.mode_cmd``)
-  and answers (``mode_rep``). ``reset`` first restarts every dead or silent process and clears
-  the supervisor's fault, then resets the impedance process (fault -> hold).
+  and answers (``mode_rep``): a request's first step runs in the iteration it is seen, and while
+  its command is with the impedance process the supervisor checks every 1 ms (the gateway queues
+  the other requests and sends them one at a time).
+  ``reset`` first restarts every dead or silent process and clears the supervisor's fault, then
+  resets the impedance process (fault -> hold).
 - Shutdown (SIGTERM, SIGINT, ``--duration``): arms to damping (phase DAMP, until the backend
   applied it), loops and gateway stop (STOP), the logger drains and closes the file (FINAL);
-  exit 0.
+  exit 0. A clean stop is not a fault: once stopping, a child that stops beating or exits 0 is
+  doing as told; one that crashes, or does not stop within its join timeout (killed), is reported
+  as a fault "while stopping" (printed, in the summary, a ``fault`` event).
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ CHILDREN: tuple[str, ...] = ("logger", "backend", "estimator", "adaptation", "im
 READY_TIMEOUT_S = 180.0
 RESTART_TIMEOUT_S = 90.0
 PERIOD_S = 0.005
+REQUEST_PERIOD_S = 0.001  # the period while a mode command is with the impedance process (answer due in a tick or two)
 FORKSERVER_PRELOAD = ["kpid.daemon.forkserver_name", "kpid.daemon.children"]
 #: the gateway and the logger are restarted when silent this long [s] (the logger beats after each ring it
 #: empties: silent means not running at all; restarting a merely slow logger would only split the log)
@@ -99,6 +105,7 @@ class Supervisor:
         self.arena: Arena | None = None
         self._req = None
         self._req_seen = 0
+        self._req_fast = False  # a mode command is with the impedance process: check every REQUEST_PERIOD_S
         self._pending_override_event = None
         self._last_print = 0.0
         self._progress_len = 0
@@ -108,6 +115,7 @@ class Supervisor:
         #: every fault of the run as (seconds since ready, text), for the summary
         self.faults: list[tuple[float, str]] = []
         self._why: dict[str, str] = {}
+        self._stopped: set[str] = set()  # children seen gone while stopping (:meth:`_stop_watch`)
         self._info_seq = 0
         self._imp_faults = 0
         self.t_ready = time.monotonic()
@@ -296,6 +304,12 @@ class Supervisor:
                 continue
             row = self.sh.beat_row(name)
             alive = p.is_alive()
+            if name in L.LOOPS and self.stop_reason is not None:
+                # stopping (a signal came while this check ran): a loop that stops beating or exits 0
+                # is stopping too, not a fault; one that crashes still is
+                if not alive and p.exitcode not in (0, None):
+                    self._fault(name, "process died", now, p.exitcode)
+                continue
             if name in L.LOOPS:
                 why = None if not alive else self._silent(name, row, now, sim_now)
                 if alive and why is None:
@@ -371,18 +385,29 @@ class Supervisor:
 
     # -- mode requests ---------------------------------------------------------------------------
     def _poll_requests(self) -> None:
+        """Step the mode request in hand (:meth:`_handle`); when it is done, or none was in hand,
+        take the gateway's next one and run its first step now (a command reaches the impedance
+        process in the iteration the request is seen; while it is there the supervisor checks
+        every :data:`REQUEST_PERIOD_S`, so a plain command is answered in a few ms)."""
         if self._req is not None:
             try:
                 next(self._req)
+                return
             except StopIteration:
                 self._req = None
-            return
         s, data = self.sh.mode_req.read_bytes(self._req_seen)
         if data is None or s <= self._req_seen:
             return
         self._req_seen = s
-        req = json.loads(data)
+        try:
+            req = json.loads(data)
+        except ValueError:
+            return  # a torn or foreign write: the gateway times out and says so
         self._req = self._handle(req)
+        try:
+            next(self._req)
+        except StopIteration:
+            self._req = None
 
     def _reply(self, seq: int, ok: bool, mode: str, reason: str | None) -> None:
         self.sh.mode_rep.write(json.dumps({"seq": seq, "ok": ok, "mode": mode, "reason": reason}).encode())
@@ -422,15 +447,19 @@ class Supervisor:
         cs = self._ctl.get_int("mode_cmd_seq") + 1
         self._write_ctl(mode_cmd_seq=cs, mode_cmd=L.CMD_CODE[cmd])
         t_end = time.monotonic() + 5.0
-        while time.monotonic() < t_end:
-            yield
-            _, data = self.sh.imp_info.read_bytes()
-            info = json.loads(data) if data else {}
-            if info.get("mode_cmd_seq", 0) >= cs:
-                mode = "fault" if self._ctl.get_int("fault_active") else info.get("mode", "idle")
-                self._reply(seq, bool(info.get("mode_cmd_ok")), mode, info.get("mode_cmd_reason"))
-                return
-        self._reply(seq, False, self._mode(), "the impedance process did not answer")
+        self._req_fast = True  # the answer is due within an impedance tick or two: look every 1 ms
+        try:
+            while time.monotonic() < t_end:
+                yield
+                _, data = self.sh.imp_info.read_bytes()
+                info = json.loads(data) if data else {}
+                if info.get("mode_cmd_seq", 0) >= cs:
+                    mode = "fault" if self._ctl.get_int("fault_active") else info.get("mode", "idle")
+                    self._reply(seq, bool(info.get("mode_cmd_ok")), mode, info.get("mode_cmd_reason"))
+                    return
+            self._reply(seq, False, self._mode(), "the impedance process did not answer")
+        finally:
+            self._req_fast = False
 
     # -- progress ----------------------------------------------------------------------------------
     def _clear_progress(self) -> None:
@@ -559,11 +588,12 @@ class Supervisor:
         """Wait :data:`PERIOD_S`, or less: until a running child process exits (its sentinel), so a
         death is seen as a death the moment the kernel reports it, not at the next period (and
         never first as a silence). Children already known dead or failed are not waited on."""
+        period = REQUEST_PERIOD_S if self._req is not None and self._req_fast else PERIOD_S
         sentinels = [p.sentinel for n, p in self.procs.items() if n not in self.failed and p.is_alive()]
         if sentinels:
-            _wait_sentinels(sentinels, timeout=PERIOD_S)
+            _wait_sentinels(sentinels, timeout=period)
         else:
-            time.sleep(PERIOD_S)
+            time.sleep(period)
 
     def exit_code(self) -> int:
         """0, or 1 for a demo run that ended in fault (the demo did not finish the way it should)."""
@@ -616,11 +646,12 @@ class Supervisor:
         self._write_ctl(shutdown=L.DAMP)
         t_end = time.monotonic() + 0.3
         while time.monotonic() < t_end:  # until the backend applied a damping command
-            self._beat()
+            self._stop_watch(self._beat())
             self.sh.backend.read()
             if self.sh.backend.local.get_int("damping_applied_ns") >= now or not self._alive("backend"):
                 break
             time.sleep(0.002)
+        self._stop_watch(self._beat())
         self._write_ctl(shutdown=L.STOP)
         for name in self._children():
             if name == "logger":
@@ -658,9 +689,44 @@ class Supervisor:
             return
         t_end = time.monotonic() + timeout
         while p.is_alive() and time.monotonic() < t_end:
-            self._beat()
+            self._stop_watch(self._beat())
             p.join(0.02)
         if p.is_alive():
             p.kill()
             p.join(2)
+            self._stop_fault(name, f"did not stop within {timeout:g} s (killed)", time.monotonic_ns(), None)
+        self._stop_watch(time.monotonic_ns())
+
+    def _stop_watch(self, now: int) -> None:
+        """While stopping: a child that exits 0 or stops beating is doing what it was told (a clean
+        stop is not a fault), but one that dies otherwise (a crash, a signal) is reported."""
+        for name, p in list(self.procs.items()):
+            if name in self.failed or name in self._stopped or p.is_alive():
+                continue
+            self._stopped.add(name)
+            if p.exitcode not in (0, None):
+                self._stop_fault(name, "process died", now, p.exitcode)
+
+    def _stop_fault(self, name: str, what: str, now: int, exitcode) -> None:
+        """A real fault while stopping: printed, in the summary, a ``fault`` event (the logger runs
+        until FINAL); a dead impedance process during the damping phase hands damping to the backend."""
+        self._stopped.add(name)
+        if name in self.failed:
+            return
+        self.failed.add(name)
+        detail = f" (exit code {exitcode})" if exitcode is not None else ""
+        self._why[name] = f"{what}{detail}"
+        self.faults.append((time.monotonic() - self.t_ready, f"the {name} {what}{detail} while stopping"))
+        if name == "impedance" and self._ctl.get_int("shutdown") == L.DAMP:
+            self._write_ctl(damp_override=1, override_since_ns=now)
+        try:
+            self.events.emit("fault", now, None, f"{name} {what} while stopping",
+                             {"source": "supervisor", "process": name, "noticed_ns": now, "exit_code": exitcode,
+                              "stopping": True, "code": what})
+        except Exception:  # noqa: BLE001, S110 - the report must not stop the shutdown
+            pass
+        if not self.quiet and name in L.LOOPS:
+            print(f"kpid: FAULT while stopping: the {name} {what}{detail}", file=self.out, flush=True)
+        elif not self.quiet:
+            print(f"kpid: the {name} process {what}{detail} while stopping", file=self.out, flush=True)
 
