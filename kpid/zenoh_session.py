@@ -7,6 +7,14 @@ wildcard hosts mapped to loopback (``tcp/0.0.0.0:7447`` -> ``tcp/127.0.0.1:7447`
 overridden with ``--connect ENDPOINT``. Multicast scouting is always off: a command talks to the
 endpoints it is given and nothing else.
 
+``--zenoh-config FILE`` gives the client's own Zenoh config (JSON5): its TLS certificates
+(``transport.link.tls``), credentials (``transport.auth.usrpwd``) and endpoints
+(``connect.endpoints``), as for ``configs/zenoh-robot.json5``'s clients. kpid still sets the mode
+(client), listens nowhere and turns scouting off; ``--connect`` still overrides the endpoints;
+when the file names none, the daemon's listen endpoints are used as without it. A missing or bad
+file, or a certificate or key file it names that does not exist, is a ConfigError naming both.
+Relative certificate paths are taken relative to the config file's directory.
+
 Failures a user can cause (no daemon, nothing answering a query, a reply that is not the
 expected message) raise :class:`DaemonUnreachable` / :class:`BadReply`, both :class:`KpidError`
 subclasses, whose text names the key and the endpoints so the CLI can print them as they are.
@@ -130,23 +138,109 @@ def endpoints_from_config(zenoh_config_file: str | Path) -> list[str]:
     return eps
 
 
+# ----------------------------------------------------------------------------- config files
+
+TLS_FILE_KEYS = ("root_ca_certificate", "listen_certificate", "listen_private_key",
+                 "connect_certificate", "connect_private_key")
+"""The keys of ``transport.link.tls`` that name files."""
+
+USRPWD_FILE_KEYS = ("dictionary_file",)
+"""The keys of ``transport.auth.usrpwd`` that name files."""
+
+
+def _get(zc: Any, key: str) -> Any:
+    import zenoh
+
+    try:
+        return json.loads(zc.get_json(key) or "null")
+    except (zenoh.ZError, ValueError):
+        return None
+
+
+def read_zenoh_config(path: str | Path, role: str = "client") -> Any:
+    """The ``zenoh.Config`` of the JSON5 file ``path``, for a ``role`` ("client": a kpid command or
+    client; "router": the daemon's gateway), with the files it names checked.
+
+    The certificate and key files of ``transport.link.tls`` and the password dictionary of
+    ``transport.auth.usrpwd`` are resolved relative to the file's directory when relative, and
+    must exist. A client config must not be a router's (``mode: "router"``: that is the daemon's
+    file; a client needs its own certificate). Raises ConfigError naming the file, the key and
+    the reason.
+    """
+    import zenoh
+
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise ConfigError(str(path), "", f"Zenoh config file not found{' (it is a directory)' if path.is_dir() else ''}")
+    try:
+        zc = zenoh.Config.from_file(str(path))
+    except zenoh.ZError as exc:
+        raise ConfigError(str(path), "", f"not a valid Zenoh config: {_first_line(exc)}") from None
+    mode = _get(zc, "mode")
+    if role == "client" and mode == "router":
+        raise ConfigError(str(path), "mode", "this is a router's Zenoh config (the daemon's), not a client's: give the "
+                          "client's own config (tools/make_certs.py --write-client-configs writes one per certificate)",
+                          mode)
+    for section, keys in (("transport/link/tls", TLS_FILE_KEYS), ("transport/auth/usrpwd", USRPWD_FILE_KEYS)):
+        for key in keys:
+            value = _get(zc, f"{section}/{key}")
+            if not isinstance(value, str) or not value:
+                continue
+            f = Path(value).expanduser()
+            if not f.is_absolute():
+                f = path.resolve().parent / f
+            if not f.is_file():
+                raise ConfigError(str(path), f"{section.replace('/', '.')}.{key}", f"file not found: {f}", value)
+            zc.insert_json5(f"{section}/{key}", json.dumps(str(f)))
+    return zc
+
+
+def security_summary(zc: Any) -> str:
+    """A few words on how a (router's) Zenoh config guards the daemon, for the start-up banner:
+    TLS or not, client certificates, user/password, access control."""
+    listen = _endpoint_list(_get(zc, "listen/endpoints"), str(_get(zc, "mode") or "peer"))
+    tls = bool(listen) and all(e.split("/", 1)[0] in ("tls", "quic") for e in listen)
+    mtls = bool(_get(zc, "transport/link/tls/enable_mtls"))
+    usr = bool(_get(zc, "transport/auth/usrpwd/dictionary_file") or _get(zc, "transport/auth/usrpwd/user"))
+    acl = bool(_get(zc, "access_control/enabled"))
+    parts = []
+    if tls:
+        parts.append("TLS with client certificates" if mtls else "TLS (no client certificates)")
+    if usr:
+        parts.append("user/password")
+    parts.append(f"access control {'on, default ' + str(_get(zc, 'access_control/default_permission') or 'deny')}"
+                 if acl else "no access control")
+    if not tls and not usr and not acl:
+        return "unauthenticated: no TLS, no access control (any client that reaches it may command the robot)"
+    return ", ".join(parts)
+
+
 # ----------------------------------------------------------------------------- sessions
 
 
-def client_config(endpoints: Sequence[str], mode: str = "client") -> Any:
+def client_config(endpoints: Sequence[str], mode: str = "client", zenoh_config: str | Path | None = None) -> Any:
     """A ``zenoh.Config`` in ``mode`` ("client" or "peer") connecting to ``endpoints`` only:
-    no listening, multicast and gossip scouting off."""
+    no listening, multicast and gossip scouting off. With ``zenoh_config`` (a client's JSON5
+    file, see :func:`read_zenoh_config`) that file's settings are the base: its TLS certificates
+    and credentials apply, its mode, endpoints and scouting are replaced."""
     if mode not in SESSION_MODES:
         raise KpidError(f"session mode must be one of {', '.join(SESSION_MODES)}, got {mode!r}")
-    return session_config(mode, connect=endpoints)
+    if zenoh_config is None:
+        return session_config(mode, connect=endpoints)
+    return session_config(mode, connect=endpoints, base=read_zenoh_config(zenoh_config, "client"))
 
 
-def session_config(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = ()) -> Any:
+def file_endpoints(zenoh_config: str | Path) -> list[str]:
+    """The ``connect.endpoints`` of a client's Zenoh config file (empty when it names none)."""
+    return _endpoint_list(_get(read_zenoh_config(zenoh_config, "client"), "connect/endpoints"), "client")
+
+
+def session_config(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (), base: Any = None) -> Any:
     """A ``zenoh.Config`` in ``mode`` that connects to ``connect`` and listens on ``listen`` only,
-    with multicast and gossip scouting off."""
+    with multicast and gossip scouting off (on top of the ``zenoh.Config`` ``base`` if given)."""
     import zenoh
 
-    zc = zenoh.Config()
+    zc = zenoh.Config() if base is None else base
     zc.insert_json5("mode", json.dumps(mode))
     zc.insert_json5("connect/endpoints", json.dumps(list(connect)))
     zc.insert_json5("listen/endpoints", json.dumps(list(listen)))
@@ -155,15 +249,27 @@ def session_config(mode: str, connect: Sequence[str] = (), listen: Sequence[str]
     return zc
 
 
-def open_session(endpoints: Sequence[str], mode: str = "client", key: str = "kpi") -> Any:
-    """Open a Zenoh session to ``endpoints``; raises DaemonUnreachable (naming ``key``) when no
-    endpoint accepts the connection."""
+def open_session(endpoints: Sequence[str], mode: str = "client", key: str = "kpi",
+                 zenoh_config: str | Path | None = None) -> Any:
+    """Open a Zenoh session to ``endpoints`` (with the client config file ``zenoh_config`` if
+    given); raises DaemonUnreachable (naming ``key``) when no endpoint accepts the connection,
+    ConfigError when the file is missing or bad."""
     import zenoh
 
+    conf = client_config(endpoints, mode, zenoh_config)
     try:
-        return zenoh.open(client_config(endpoints, mode))
+        return zenoh.open(conf)
     except zenoh.ZError as exc:
-        raise DaemonUnreachable(key, endpoints, f"cannot connect (is the daemon running? zenoh: {_first_line(exc)})") from None
+        secure = [e for e in endpoints if e.split("/", 1)[0] in ("tls", "quic")]
+        if secure and zenoh_config is None:
+            hint = ("the daemon listens on TLS: pass --zenoh-config with a client config that holds your certificate "
+                    "(README, 'Security: who may command the robot')")
+        elif zenoh_config is not None:
+            hint = (f"is the daemon running? with {zenoh_config}: is its certificate signed by the daemon's CA, and "
+                    "does the endpoint's host name match the daemon's certificate?")
+        else:
+            hint = "is the daemon running?"
+        raise DaemonUnreachable(key, endpoints, f"cannot connect ({hint} zenoh: {_first_line(exc)})") from None
 
 
 def query(session: Any, key: str, payload: bytes | None, timeout_s: float, endpoints: Sequence[str]) -> bytes:
@@ -172,8 +278,11 @@ def query(session: Any, key: str, payload: bytes | None, timeout_s: float, endpo
     Raises DaemonUnreachable when no reply arrives within ``timeout_s``, BadReply when the
     queryable answers with an error.
     """
+    import time
+
     import zenoh
 
+    t0 = time.monotonic()
     try:
         replies = session.get(key, payload=payload, timeout=float(timeout_s))
         for reply in replies:
@@ -184,7 +293,18 @@ def query(session: Any, key: str, payload: bytes | None, timeout_s: float, endpo
             raise BadReply(key, f"the daemon answered with an error: {text}")
     except zenoh.ZError as exc:
         raise DaemonUnreachable(key, endpoints, _first_line(exc), timeout_s) from None
-    raise DaemonUnreachable(key, endpoints, "no reply (is the daemon running, for this robot?)", timeout_s)
+    raise DaemonUnreachable(key, endpoints, no_reply_reason(time.monotonic() - t0, timeout_s), timeout_s)
+
+
+def no_reply_reason(waited_s: float, timeout_s: float) -> str:
+    """Why a query got no reply. The router ends a query it refuses (its access control denies
+    the key to this client) or that nothing serves at once, with no reply and no error; one that
+    ran out its timeout met a daemon that did not answer."""
+    if waited_s < 0.5 * timeout_s:
+        return (f"no reply, the query was ended after {waited_s:.2f} s: nothing serves this key for this client "
+                "(no daemon for this robot, or the router's access control refuses this key to your certificate "
+                "or user)")
+    return "no reply (is the daemon running, for this robot?)"
 
 
 def _first_line(exc: BaseException) -> str:
@@ -202,6 +322,8 @@ class Target:
     robot: str
     endpoints: tuple[str, ...]
     mode: str = "client"
+    zenoh_config: str | None = None
+    """The client's own Zenoh config file (``--zenoh-config``): certificates, credentials."""
 
     @property
     def keys(self) -> Keys:
@@ -209,7 +331,7 @@ class Target:
 
     def open(self, key: str | None = None) -> Any:
         """Open the session (see :func:`open_session`)."""
-        return open_session(self.endpoints, self.mode, key or self.keys.prefix)
+        return open_session(self.endpoints, self.mode, key or self.keys.prefix, self.zenoh_config)
 
     def request(self, key: str, payload: bytes | None, timeout_s: float, reply_type: type) -> Any:
         """One get on ``key`` in a session of its own, its reply decoded as ``reply_type``.
@@ -242,14 +364,22 @@ def positive_seconds(text: str) -> float:
 
 
 def add_connection_args(p: argparse.ArgumentParser, timeout_help: str | None = None) -> None:
-    """``--config``, ``--robot``, ``--connect`` and ``--timeout``, shared by the client commands."""
+    """``--config``, ``--robot``, ``--connect``, ``--zenoh-config`` and ``--timeout``, shared by
+    the client commands."""
     p.add_argument("--config", help="kpid configuration TOML (default: configs/sim.toml): robot name and Zenoh endpoints")
     p.add_argument("--robot", help="robot name, the key prefix kpi/<robot> (default: the config's `robot`)")
     p.add_argument(
         "--connect",
         action="append",
         metavar="ENDPOINT",
-        help="Zenoh endpoint of the daemon, e.g. tcp/127.0.0.1:7447 (repeatable; default: the config's listen endpoints)",
+        help="Zenoh endpoint of the daemon, e.g. tcp/127.0.0.1:7447 (repeatable; default: the --zenoh-config "
+        "file's connect endpoints, else the config's listen endpoints)",
+    )
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE.json5",
+        help="this client's Zenoh config: TLS client certificate or user/password for a daemon that requires them "
+        "(configs/zenoh-robot.json5; tools/make_certs.py writes one per certificate)",
     )
     p.add_argument(
         "--timeout",
@@ -265,6 +395,10 @@ def resolve_target(args: argparse.Namespace) -> Target:
     (no ``--robot`` or no ``--connect``) or when given with ``--config``."""
     robot = getattr(args, "robot", None)
     connect = getattr(args, "connect", None)
+    zenoh_config = getattr(args, "zenoh_config", None)
+    if zenoh_config is not None:
+        read_zenoh_config(zenoh_config, "client")  # a bad file fails here, naming it, before anything else
+        connect = connect or file_endpoints(zenoh_config) or None
     cfg = None
     if getattr(args, "config", None) or not robot or not connect:
         from kpid.config import load_config
@@ -277,4 +411,4 @@ def resolve_target(args: argparse.Namespace) -> Target:
         endpoints = tuple(connect)
     else:
         endpoints = tuple(endpoints_from_config(cfg.zenoh_config_path()))
-    return Target(robot=robot, endpoints=endpoints)
+    return Target(robot=robot, endpoints=endpoints, zenoh_config=None if zenoh_config is None else str(zenoh_config))

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from kpid_client.client import KpidClient
 from kpid_client.codec import WIRE_VERSION
-from kpid_client.errors import BadReply, ConnectError, KpidClientError, NoReply
+from kpid_client.errors import BadReply, ConfigFileError, ConnectError, KpidClientError, NoReply
 from kpid_client.keys import Keys
 from kpid_client.messages import (
     AdaptationState,
@@ -70,6 +70,7 @@ __all__ = [
     "AdaptationState",
     "BadReply",
     "BodyFrame",
+    "ConfigFileError",
     "ConnectError",
     "Event",
     "EventKind",

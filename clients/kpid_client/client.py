@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 import time
@@ -16,15 +17,19 @@ from kpid_client.keys import HANDS, Keys
 from kpid_client.messages import Event, InteractionState, ModeCommand, Status
 from kpid_client.reference import reference_message
 from kpid_client.replies import ModeReply, SubmitReply
-from kpid_client.session import DEFAULT_CONNECT, endpoint_list, open_session
+from kpid_client.session import DEFAULT_CONNECT, config_endpoints, endpoint_list, open_session
 from kpid_client.subscriptions import Latest, Subscription, subscribe_alive, subscribe_json
 
 
 class KpidClient:
     """A connection to one kpid daemon (robot ``robot``) over Zenoh.
 
-    ``connect``: endpoint(s) the daemon listens on (default ``tcp/127.0.0.1:7447``); ``mode``:
-    the Zenoh session mode, ``client`` (default) or ``peer``; multicast scouting is off.
+    ``connect``: endpoint(s) the daemon listens on (default: the ``zenoh_config`` file's
+    ``connect.endpoints``, else ``tcp/127.0.0.1:7447``; ``[]`` for none); ``mode``: the Zenoh
+    session mode, ``client`` (default) or ``peer``; multicast scouting is off. ``zenoh_config``:
+    this client's Zenoh config file (JSON5) with its TLS client certificate or user/password, for
+    a daemon that requires them (``configs/zenoh-robot.json5``); a missing or bad file raises
+    ConfigFileError naming it.
     ``timeout``: default seconds to wait for a reply. Pass ``session`` to reuse an open Zenoh
     session (it is then not closed by :meth:`close`). Raises ConnectError when the session
     cannot be opened. Use as a context manager, or call :meth:`close`.
@@ -33,22 +38,26 @@ class KpidClient:
     def __init__(
         self,
         robot: str = "g1",
-        connect: Union[str, Sequence[str], None] = DEFAULT_CONNECT,
+        connect: Union[str, Sequence[str], None] = None,
         *,
         mode: Literal["client", "peer"] = "client",
         timeout: float = 3.0,
         session: Optional[zenoh.Session] = None,
+        zenoh_config: Union[str, "os.PathLike[str]", None] = None,
     ):
         self.keys = Keys(robot)
         self.robot = robot
+        if connect is None:
+            connect = (config_endpoints(zenoh_config) if zenoh_config is not None else None) or DEFAULT_CONNECT
         self.endpoints: list[str] = endpoint_list(connect)
+        self.zenoh_config = zenoh_config
         self.timeout = float(timeout)
         self._own_session = session is None
         self._lock = threading.Lock()
         self._ref_pubs: dict[str, Any] = {}
         self._ref_seq: dict[str, int] = {h: 0 for h in HANDS}
         self._latest: Optional[Latest] = None
-        self.session: zenoh.Session = open_session(self.endpoints, mode) if session is None else session
+        self.session: zenoh.Session = open_session(self.endpoints, mode, zenoh_config) if session is None else session
 
     # -- lifetime
 
@@ -77,6 +86,7 @@ class KpidClient:
 
     def _query(self, key: str, payload: Optional[bytes], timeout: Optional[float]) -> dict[str, Any]:
         t = self.timeout if timeout is None else float(timeout)
+        t0 = time.monotonic()
         try:
             for reply in self.session.get(key, payload=payload, timeout=t):
                 if reply.ok is not None:
@@ -86,6 +96,10 @@ class KpidClient:
                 raise BadReply(key, f"error reply: {text}")
         except zenoh.ZError as exc:
             raise BadReply(key, zenoh_reason(exc)) from None
+        waited = time.monotonic() - t0
+        if waited < 0.5 * t:  # the router ended the query at once: refused (access control) or unserved
+            raise NoReply(key, self.endpoints, t, f"no reply (the query was ended after {waited:.2f} s with none: the "
+                          "router's access control refuses this key to this client, or nothing serves it)")
         raise NoReply(key, self.endpoints, t)
 
     def submit(self, contract: Payload, *, timeout: Optional[float] = None) -> SubmitReply:

@@ -21,6 +21,17 @@ class ConnectError(KpidClientError):
         super().__init__(f"cannot connect to {', '.join(self.endpoints) or '(no endpoint)'}: {reason}")
 
 
+class ConfigFileError(KpidClientError, ValueError):
+    """A client Zenoh config file (``zenoh_config=``) is missing or wrong, or names a certificate,
+    key or password file that does not exist. Names the file, the key and the reason."""
+
+    def __init__(self, file: str, key: str, reason: str):
+        self.file = str(file)
+        self.key = key
+        self.reason = reason
+        super().__init__(f"{self.file}: {key + ': ' if key else ''}{reason}")
+
+
 class NoReply(KpidClientError, TimeoutError):
     """Nothing arrived on ``key`` within ``timeout_s`` (no daemon for this robot, or it is stuck)."""
 

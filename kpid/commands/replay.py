@@ -2,7 +2,9 @@
 
 The replay takes the daemon's place: by default it listens where the configured daemon would
 (``[zenoh].config_file``, ``tcp/127.0.0.1:7447``), so ``kpid state`` and ``kpid status`` work
-against it unchanged; ``--listen ENDPOINT`` puts it elsewhere (e.g. beside a running daemon).
+against it unchanged; ``--listen ENDPOINT`` puts it elsewhere (e.g. beside a running daemon);
+``--zenoh-config FILE`` gives it another router config (e.g. ``configs/zenoh-robot.json5``: TLS,
+client certificates, access control).
 Several files are the parts of one rotated log, in order. ``--speed`` scales time (2 = twice as
 fast, 0 = as fast as possible), ``--loop`` starts again at the end until Ctrl-C. While it plays it
 prints a progress line (log time, messages, the replayed mode and contract; every 5 s, or in
@@ -24,6 +26,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", help="robot name, the key prefix kpi/<robot> (default: the config's `robot`)")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="Zenoh endpoint to listen on (repeatable; default: the config's, where the daemon listens)")
+    p.add_argument("--zenoh-config", metavar="FILE.json5",
+                   help="the replay's own Zenoh (router) config, e.g. configs/zenoh-robot.json5 for TLS and access "
+                        "control (default: the config's [zenoh].config_file, as the daemon)")
     p.add_argument("--speed", type=float, default=1.0, help="time scale (default 1 = as recorded; 0 = as fast as possible)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--quiet", action="store_true", help="no progress or summary line")
@@ -83,6 +88,8 @@ class _Progress:
 
 
 def run(args: argparse.Namespace) -> int:
+    import json
+
     import zenoh
 
     from kpid.config import load_config
@@ -99,9 +106,17 @@ def run(args: argparse.Namespace) -> int:
             return 2
     cfg = load_config(args.config)
     robot = check_robot_name(args.robot or cfg.robot)
-    where = ", ".join(args.listen) if args.listen else str(cfg.zenoh_config_path())
+    from kpid.zenoh_session import read_zenoh_config
+
+    zfile = args.zenoh_config or str(cfg.zenoh_config_path())
+    if args.listen and not args.zenoh_config:
+        conf = router_config(args.listen)
+    else:
+        conf = read_zenoh_config(zfile, "router")  # a missing file or certificate: ConfigError naming it
+        if args.listen:
+            conf.insert_json5("listen/endpoints", json.dumps(list(args.listen)))
+    where = ", ".join(args.listen) if args.listen else zfile
     try:
-        conf = router_config(args.listen) if args.listen else zenoh.Config.from_file(str(cfg.zenoh_config_path()))
         session = zenoh.open(conf)
     except zenoh.ZError as exc:
         raise KpidError(f"cannot listen ({where}): {exc} — is a daemon running there? use --listen") from None

@@ -47,6 +47,9 @@ def run(args: argparse.Namespace) -> int:
 
     overrides = {"robot": args.robot} if args.robot else {}
     cfg = load_config(args.config, overrides=overrides or None)
+    from kpid.zenoh_session import read_zenoh_config
+
+    read_zenoh_config(cfg.zenoh_config_path(), "router")  # a bad Zenoh file or a missing certificate: stop here
     if cfg.backend == "g1":
         if args.demo or args.viewer:
             print("kpid run: --demo and --viewer need the simulated robot (backend = \"mujoco\"); this config "

@@ -81,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
         contract = teleop_contract(args.hands, force_limit_n=args.force_limit,
                                    requirement="compliant" if args.compliant else "tracking")
     try:
-        with KpidClient(robot=target.robot, connect=list(target.endpoints), timeout=args.timeout) as k:
+        with KpidClient(robot=target.robot, connect=list(target.endpoints), timeout=args.timeout,
+                        zenoh_config=target.zenoh_config) as k:
             tele = Teleop(k, args.hands, step_m=args.step, rate_hz=args.rate, contract=contract,
                           correct=not args.no_correct)
             try:

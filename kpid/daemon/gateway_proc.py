@@ -105,8 +105,10 @@ class GatewayChild(Child):
         self.req_seq = 0
         from kpid.errors import KpidError
 
+        from kpid.zenoh_session import read_zenoh_config
+
         try:
-            conf = zenoh.Config.from_file(str(cfg.zenoh_config_path()))
+            conf = read_zenoh_config(cfg.zenoh_config_path(), "router")  # TLS paths relative to the file
             self.session = session = zenoh.open(conf)
         except zenoh.ZError as exc:
             raise KpidError(f"cannot open the Zenoh session from {cfg.zenoh_config_path()}: {exc}") from None

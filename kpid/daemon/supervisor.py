@@ -71,6 +71,16 @@ def listen_endpoints(path) -> list[str]:
     return re.findall(r"[\"']([^\"']+)[\"']", m.group(1)) if m else []
 
 
+def zenoh_security(path) -> str:
+    """How the daemon's Zenoh config guards it (TLS, client certificates, access control), for the banner."""
+    from kpid.zenoh_session import read_zenoh_config, security_summary
+
+    try:
+        return security_summary(read_zenoh_config(path, "router"))
+    except KpidError as exc:
+        return f"unknown ({exc})"
+
+
 class DaemonError(KpidError):
     """The daemon could not start (a child failed before it was ready, a bad option)."""
 
@@ -236,6 +246,7 @@ class Supervisor:
             + (" (" + " ".join(f"{k}={v}" for k, v in self.base_spec["demo_params"].items()) + ")"
                if self.base_spec["demo_params"] else ""),
             f"kpid: Zenoh on {', '.join(eps) or cfg.zenoh_config_path()} (keys kpi/{cfg.robot}/...), mode {self._mode()}",
+            f"kpid: Zenoh security: {zenoh_security(cfg.zenoh_config_path())}",
             f"kpid: log {self.log_file() or 'off'}",
         ]
         for ln in lines:
