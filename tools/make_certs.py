@@ -52,7 +52,7 @@ def _run(args: list[str]) -> None:
     exe = openssl_path()
     if exe is None:
         raise CertError("the openssl command is not installed (apt-get install openssl)")
-    proc = subprocess.run([exe, *args], capture_output=True, text=True)
+    proc = subprocess.run([exe, *args], capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise CertError(f"openssl {' '.join(args)} failed ({proc.returncode}): {proc.stderr.strip()}")
 
@@ -171,13 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     hosts = args.host or list(DEFAULT_HOSTS)
     clients = args.client or list(DEFAULT_CLIENTS)
     try:
-        made = make_certs(args.out, hosts, clients, args.days, args.force)
+        make_certs(args.out, hosts, clients, args.days, args.force)
     except (CertError, ValueError) as exc:
         print(f"make_certs: {exc}", file=sys.stderr)
         return 1
     out = Path(args.out).resolve()
     print(f"made in {out}:")
-    print(f"  ca.pem, ca-key.pem           the test CA (keep ca-key.pem off the robot)")
+    print("  ca.pem, ca-key.pem           the test CA (keep ca-key.pem off the robot)")
     print(f"  router.pem, router-key.pem   the daemon's certificate, names: {', '.join(hosts)}")
     for name in clients:
         print(f"  {name}.pem, {name}-key.pem{' ' * max(1, 20 - 2 * len(name))}client certificate, CN={name}")

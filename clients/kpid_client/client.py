@@ -43,7 +43,7 @@ class KpidClient:
         mode: Literal["client", "peer"] = "client",
         timeout: float = 3.0,
         session: Optional[zenoh.Session] = None,
-        zenoh_config: Union[str, "os.PathLike[str]", None] = None,
+        zenoh_config: Union[str, os.PathLike, None] = None,
     ):
         self.keys = Keys(robot)
         self.robot = robot

@@ -46,7 +46,7 @@ def _get(cfg: zenoh.Config, key: str) -> Any:
         return None
 
 
-def read_config_file(path: Union[str, "os.PathLike[str]"]) -> zenoh.Config:
+def read_config_file(path: Union[str, os.PathLike]) -> zenoh.Config:
     """A client's Zenoh config from the JSON5 file ``path``: the certificate, key and password
     files it names must exist (a relative path is relative to the file); a router's config (the
     daemon's, ``mode: "router"``) is refused. Raises ConfigFileError naming the file and key."""
@@ -73,7 +73,7 @@ def read_config_file(path: Union[str, "os.PathLike[str]"]) -> zenoh.Config:
     return cfg
 
 
-def config_endpoints(path: Union[str, "os.PathLike[str]"]) -> list[str]:
+def config_endpoints(path: Union[str, os.PathLike]) -> list[str]:
     """The ``connect.endpoints`` of a client Zenoh config file (empty when it names none)."""
     eps = _get(read_config_file(path), "connect/endpoints")
     if isinstance(eps, dict):
@@ -82,7 +82,7 @@ def config_endpoints(path: Union[str, "os.PathLike[str]"]) -> list[str]:
 
 
 def session_config(endpoints: Sequence[str], mode: str,
-                   zenoh_config: Optional[Union[str, "os.PathLike[str]"]] = None) -> zenoh.Config:
+                   zenoh_config: Optional[Union[str, os.PathLike]] = None) -> zenoh.Config:
     """A Zenoh config that connects to ``endpoints`` in ``mode``, listens nowhere, and has
     multicast and gossip scouting off (it only reaches what it is told); on top of the client
     config file ``zenoh_config`` if given (its certificates and credentials apply)."""
@@ -98,7 +98,7 @@ def session_config(endpoints: Sequence[str], mode: str,
 
 
 def open_session(endpoints: Sequence[str], mode: str,
-                 zenoh_config: Optional[Union[str, "os.PathLike[str]"]] = None) -> zenoh.Session:
+                 zenoh_config: Optional[Union[str, os.PathLike]] = None) -> zenoh.Session:
     """Open a session (see :func:`session_config`); ConnectError naming the endpoints if it
     fails, ConfigFileError if ``zenoh_config`` is missing or bad."""
     cfg = session_config(endpoints, mode, zenoh_config)

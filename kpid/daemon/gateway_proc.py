@@ -104,7 +104,6 @@ class GatewayChild(Child):
         self.vers = versions()
         self.req_seq = 0
         from kpid.errors import KpidError
-
         from kpid.zenoh_session import read_zenoh_config
 
         try:
