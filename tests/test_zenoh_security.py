@@ -32,8 +32,8 @@ zenoh = pytest.importorskip("zenoh")
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import make_certs  # noqa: E402
-from test_daemon import free_port, write_config  # noqa: E402
+import make_certs
+from test_daemon import free_port, write_config
 
 pytestmark = pytest.mark.skipif(make_certs.openssl_path() is None, reason="needs the openssl command")
 
@@ -65,7 +65,7 @@ class SecureDaemon:
         text = self.cfg.read_text()
         assert 'config_file = "zenoh.json5"' in text
         self.cfg.write_text(text.replace('config_file = "zenoh.json5"', 'config_file = "zenoh-robot.json5"'))
-        self.out = open(d / "daemon.out", "w")
+        self.out = open(d / "daemon.out", "w")  # noqa: SIM115 - the daemon writes it until stop()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "kpid", "run", "--config", str(self.cfg), "--robot", self.robot, "--no-log"],
             stdout=self.out, stderr=subprocess.STDOUT, start_new_session=True, cwd=d, env=ENV)
@@ -179,8 +179,7 @@ def test_a_client_without_a_certificate_of_the_robots_ca_cannot_connect(daemon, 
     """Plain TCP to the port, TLS without a client certificate, and TLS with a certificate (CN
     commander) of another CA: none opens a session."""
     plain = zenoh.Config.from_json5(
-        '{mode: "client", connect: {endpoints: ["tcp/127.0.0.1:%d"]}, scouting: {multicast: {enabled: false}}}'
-        % daemon.port)
+        f'{{mode: "client", connect: {{endpoints: ["tcp/127.0.0.1:{daemon.port}"]}}, scouting: {{multicast: {{enabled: false}}}}}}')
     text = daemon.client_cfg["observer"].read_text()
     no_cert = "\n".join(ln for ln in text.splitlines() if "connect_certificate" not in ln and "connect_private_key" not in ln)
     (tmp_path / "nocert.json5").write_text(no_cert)
@@ -393,7 +392,7 @@ def test_kpid_run_stops_at_once_on_a_missing_certificate(tmp_path):
     cfg.write_text(cfg.read_text().replace('config_file = "zenoh.json5"', 'config_file = "zenoh-robot.json5"'))
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "kpid", "run", "--config", str(cfg), "--no-log", "--duration", "1"],
-                       capture_output=True, text=True, env=ENV, timeout=60)
+                       capture_output=True, text=True, env=ENV, timeout=60, check=False)
     assert r.returncode != 0, r.stdout + r.stderr
     assert "transport.link.tls.listen_private_key" in r.stderr and "router-key.pem" in r.stderr, r.stderr
     assert time.monotonic() - t0 < 30.0
@@ -404,7 +403,7 @@ def test_make_certs_writes_a_ca_a_router_and_client_certificates(tmp_path):
     all verified against the CA by openssl; an existing set is not overwritten without --force."""
     out = tmp_path / "c"
     r = subprocess.run([sys.executable, str(REPO / "tools" / "make_certs.py"), "--out", str(out), "--host", "g1.local",
-                        "--host", "192.168.123.164", "--write-client-configs"], capture_output=True, text=True)
+                        "--host", "192.168.123.164", "--write-client-configs"], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     assert "enable_mtls: true" in r.stdout and str(out / "router.pem") in r.stdout
     for n in ("ca", "router", "commander", "observer"):
@@ -412,13 +411,13 @@ def test_make_certs_writes_a_ca_a_router_and_client_certificates(tmp_path):
         assert (out / f"{n}-key.pem").stat().st_mode & 0o777 == 0o600
     ossl = shutil.which("openssl")
     v = subprocess.run([ossl, "verify", "-CAfile", str(out / "ca.pem"), str(out / "router.pem"), str(out / "commander.pem"),
-                        str(out / "observer.pem")], capture_output=True, text=True)
+                        str(out / "observer.pem")], capture_output=True, text=True, check=False)
     assert v.returncode == 0, v.stdout + v.stderr
-    subj = subprocess.run([ossl, "x509", "-in", str(out / "observer.pem"), "-noout", "-subject"], capture_output=True, text=True)
+    subj = subprocess.run([ossl, "x509", "-in", str(out / "observer.pem"), "-noout", "-subject"], capture_output=True, text=True, check=False)
     assert "CN" in subj.stdout and "observer" in subj.stdout
-    san = subprocess.run([ossl, "x509", "-in", str(out / "router.pem"), "-noout", "-text"], capture_output=True, text=True)
+    san = subprocess.run([ossl, "x509", "-in", str(out / "router.pem"), "-noout", "-text"], capture_output=True, text=True, check=False)
     assert "DNS:g1.local" in san.stdout and "IP Address:192.168.123.164" in san.stdout
     assert str(out / "commander.pem") in (out / "commander.json5").read_text()
     again = subprocess.run([sys.executable, str(REPO / "tools" / "make_certs.py"), "--out", str(out)],
-                           capture_output=True, text=True)
+                           capture_output=True, text=True, check=False)
     assert again.returncode == 1 and "already exist" in again.stderr
