@@ -169,7 +169,8 @@ def ensure_hold(d: SecureDaemon) -> None:
 
 def test_the_daemon_says_it_runs_with_client_certificates_and_access_control(daemon):
     """The banner names the profile's protection (TLS with client certificates, access control),
-    as the shipped loopback profile's says it is unauthenticated (checked in test_zenoh_config_*)."""
+    as the shipped loopback profile's says it is unauthenticated
+    (test_the_shipped_profiles_describe_themselves)."""
     out = daemon.output()
     assert f"Zenoh on {daemon.endpoint}" in out
     assert "Zenoh security: TLS with client certificates, access control on, default deny" in out
@@ -421,3 +422,19 @@ def test_make_certs_writes_a_ca_a_router_and_client_certificates(tmp_path):
     again = subprocess.run([sys.executable, str(REPO / "tools" / "make_certs.py"), "--out", str(out)],
                            capture_output=True, text=True, check=False)
     assert again.returncode == 1 and "already exist" in again.stderr
+
+
+def test_the_shipped_profiles_describe_themselves():
+    """configs/zenoh.json5 is reported unauthenticated; configs/zenoh-robot.json5 as shipped names
+    certificates under /etc/kpid/certs, and reading it where they do not exist is a ConfigError
+    naming the first missing one (its key and path)."""
+    from kpid.errors import ConfigError
+    from kpid.zenoh_session import read_zenoh_config, security_summary
+
+    open_profile = security_summary(read_zenoh_config(REPO / "configs" / "zenoh.json5", "router"))
+    assert open_profile.startswith("unauthenticated: no TLS, no access control")
+    if Path("/etc/kpid/certs/ca.pem").exists():
+        pytest.skip("this machine has /etc/kpid/certs")
+    with pytest.raises(ConfigError, match=r"zenoh-robot.json5: transport.link.tls.root_ca_certificate: "
+                                          r"file not found: /etc/kpid/certs/ca.pem"):
+        read_zenoh_config(REPO / "configs" / "zenoh-robot.json5", "router")
