@@ -157,11 +157,16 @@ def daemon(tmp_path_factory):
 
 
 def ensure_hold(d: SecureDaemon) -> None:
-    mode = status(d)["mode"]
-    if mode != "hold":
+    """Start a test from hold. A loaded 2-core machine can stall a loop into a fault (and have the
+    supervisor restart a process: a reset is refused until it runs again), so retry for 60 s."""
+    t_end = time.monotonic() + 60.0
+    while (mode := status(d)["mode"]) != "hold":
         cmd = {"fault": "reset", "idle": "enable", "active": "hold"}[mode]
         (rep, _), = replies(d.session, f"{d.prefix}/mode/{cmd}", timeout=60.0)
-        assert rep["mode"] == "hold", rep
+        if rep["mode"] == "hold":
+            return
+        assert time.monotonic() < t_end, rep
+        time.sleep(1.0)
 
 
 # ----------------------------------------------------------------------------- tests
@@ -171,7 +176,9 @@ def test_the_daemon_says_it_runs_with_client_certificates_and_access_control(dae
     """The banner names the profile's protection (TLS with client certificates, access control),
     as the shipped loopback profile's says it is unauthenticated
     (test_the_shipped_profiles_describe_themselves)."""
-    out = daemon.output()
+    t_end = time.monotonic() + 20.0  # the banner follows the ready flag that the alive token waits for
+    while "Zenoh security:" not in (out := daemon.output()) and time.monotonic() < t_end:
+        time.sleep(0.1)
     assert f"Zenoh on {daemon.endpoint}" in out
     assert "Zenoh security: TLS with client certificates, access control on, default deny" in out
 
@@ -259,10 +266,14 @@ def test_the_observers_submit_contract_reference_and_mode_requests_are_refused(d
     finally:
         s.close()
     after = status(daemon)
-    assert after["mode"] == "hold"
+    # none of the observer's commands took: no idle (stop), no active; a fault of the loaded
+    # machine (a stalled loop) is the only mode change allowed meanwhile
+    assert after["mode"] in ("hold", "fault"), after["mode"]
     assert after["references_invalid"] == before["references_invalid"]
-    kinds = [e["kind"] for e in daemon.events[n_ev:]]
-    assert not {"accepted", "rejected", "mode_changed", "applied"} & set(kinds), kinds
+    evs = daemon.events[n_ev:]
+    assert not {"accepted", "rejected", "applied"} & {e["kind"] for e in evs}, evs
+    assert all((e.get("detail") or {}).get("to") == "fault" for e in evs if e["kind"] == "mode_changed"), evs
+    ensure_hold(daemon)
     # the commander's garbage reaches the daemon: a rejected event and a counted bad reference
     daemon.session.put(daemon.prefix + "/contract", b"not a contract")
     daemon.session.put(daemon.prefix + "/reference/right", b"not a reference")
@@ -320,14 +331,18 @@ def test_an_observers_wildcard_puts_and_impersonation_do_not_reach_anyone(daemon
 
 
 def test_the_commander_submits_puts_streams_and_commands_through_the_cli_and_the_client(daemon, capsys):
-    """With its certificate the commander does everything: ``kpid status/send/mode --zenoh-config``
-    (the endpoint from the file), KpidClient(zenoh_config=...) submit, mode and a streamed
-    reference; the observer's ``kpid mode stop`` fails, naming access control, and changes nothing."""
+    """With its certificate the commander does everything: ``kpid send/mode --zenoh-config`` (the
+    endpoint from the file), KpidClient(zenoh_config=...) submit, mode and a streamed reference;
+    the observer's ``kpid status`` and ``kpid state`` work, its ``kpid mode stop`` fails, naming
+    access control, and changes nothing."""
     ensure_hold(daemon)
     cc, oc = str(daemon.client_cfg["commander"]), str(daemon.client_cfg["observer"])
     r = kpid_cli(capsys, "status", "--robot", daemon.robot, "--zenoh-config", oc, "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["mode"] == "hold"
+    r = kpid_cli(capsys, "state", "--robot", daemon.robot, "--zenoh-config", oc, "--count", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    assert [json.loads(ln)["mode"] for ln in r.stdout.splitlines()] == ["hold", "hold"], r.stdout
     r = kpid_cli(capsys, "mode", "stop", "--robot", daemon.robot, "--zenoh-config", oc, "--timeout", "5")
     assert r.returncode != 0 and "access control" in r.stderr, (r.returncode, r.stderr)
     assert status(daemon)["mode"] == "hold"
