@@ -70,20 +70,42 @@ class WaypointsCore(MotionCore):
         self.s_end = T[-1]
         self._coef = readonly(_clamped_spline(np.array(T), self.positions))  # (nseg, 4, 3)
         self._h = tuple(T[i + 1] - T[i] for i in range(len(T) - 1))
-        self._slerps = tuple(_Slerp(R[i], R[i + 1]) for i in range(len(T) - 1))
-        # per segment: (a, b, c, d, 2c, 3d, h) as separate read-only arrays (cheap to unpack)
-        self._segs = tuple(
-            (*(readonly(x.copy()) for x in self._coef[i]),
-             readonly(2.0 * self._coef[i, 2]), readonly(3.0 * self._coef[i, 3]), self._h[i])
-            for i in range(len(self._h))
-        )
         self._end = MotionSample(self.positions[-1], R[-1], _ZERO3, _ZERO3)
         # the path sampled on a fine phase grid, for direction_phase's nearest-point search
         n = min(GRID_MAX_POINTS, max(2, int(math.ceil(self.s_end / _GRID_DS)) + 1))
         self._grid_s = readonly(np.linspace(0.0, self.s_end, n))
         self._grid_p = readonly(self._positions_at(self._grid_s))
-        self.grid_s_list = self._grid_s.tolist()
-        self._grid_pl = [tuple(p) for p in self._grid_p.tolist()]
+        self._lazy()
+
+    #: The core's state as :mod:`kpid.kernel.motion.codec` ships it (everything else is derived
+    #: from it on first use, per segment: a core restored in a control tick costs what it copies).
+    STATE = ("times", "positions", "rotations", "s_end", "_coef", "_h", "_end", "_grid_s", "_grid_p")
+
+    def _lazy(self) -> None:
+        """Per-segment caches, filled on first use: the tick touches one or two segments, so
+        neither building nor restoring the core pays for all 256 of them."""
+        self._segs: dict[int, tuple] = {}
+        self._slerps: dict[int, _Slerp] = {}
+
+    def _seg(self, i: int) -> tuple:
+        """Segment i as (a, b, c, d, 2c, 3d, h), separate read-only arrays (cheap to unpack)."""
+        seg = self._segs.get(i)
+        if seg is None:
+            c = self._coef[i]
+            seg = self._segs[i] = (*(readonly(x.copy()) for x in c), readonly(2.0 * c[2]), readonly(3.0 * c[3]),
+                                   self._h[i])
+        return seg
+
+    def _slerp(self, i: int) -> _Slerp:
+        sl = self._slerps.get(i)
+        if sl is None:
+            sl = self._slerps[i] = _Slerp(self.rotations[i], self.rotations[i + 1])
+        return sl
+
+    @property
+    def grid_s_list(self) -> list[float]:
+        """The phases of the nearest-point search grid [nominal s] (a list; its size is bounded)."""
+        return self._grid_s.tolist()
 
     def _positions_at(self, s: np.ndarray) -> np.ndarray:
         """(n, 3) spline positions at the phases ``s`` (n,), in [0, s_end]: ``sample(s).pos`` for
@@ -103,19 +125,18 @@ class WaypointsCore(MotionCore):
 
     def _vel(self, s: float) -> np.ndarray:
         i, tau = self._segment(s)
-        _, b, _, _, c2, d3, h = self._segs[i]
+        _, b, _, _, c2, d3, h = self._seg(i)
         return (b + tau * (c2 + tau * d3)) / h
 
     def sample(self, s: float) -> MotionSample:
         if s >= self.s_end:
             return self._end
-        if s < 0.0:
-            s = 0.0
+        s = max(s, 0.0)
         i, tau = self._segment(s)
-        a, b, c, d, c2, d3, h = self._segs[i]
+        a, b, c, d, c2, d3, h = self._seg(i)
         pos = a + tau * (b + tau * (c + tau * d))
         dpos = (b + tau * (c2 + tau * d3)) * (1.0 / h)
-        sl = self._slerps[i]
+        sl = self._slerp(i)
         sig, dsig = min_jerk(tau)
         return MotionSample(pos, sl.at(sig), dpos, sl.w * (dsig / h))
 
@@ -127,9 +148,9 @@ class WaypointsCore(MotionCore):
         lo = max(0.0, hi - self.near_window_s)
         if hi - lo <= 0.0:
             return hi
-        gs, gp, pl = self.grid_s_list, self._grid_p, self._grid_pl
-        i0 = bisect.bisect_left(gs, lo)
-        i1 = bisect.bisect_right(gs, hi)
+        g, gp = self._grid_s, self._grid_p
+        i0 = int(g.searchsorted(lo, "left"))
+        i1 = int(g.searchsorted(hi, "right"))
         if i1 - i0 < 1:
             return hi
         x = np.asarray(pos, dtype=float)
@@ -137,21 +158,25 @@ class WaypointsCore(MotionCore):
         d *= d
         k = i0 + int(d.sum(axis=1).argmin())
         x0, x1, x2 = x.tolist()
-        px, py, pz = pl[k]
-        best_s, best_d2 = gs[k], (px - x0) ** 2 + (py - x1) ** 2 + (pz - x2) ** 2
+        a0 = max(k - 1, 0)
+        gs = g[a0 : k + 2].tolist()  # the nearest grid point and its neighbours, as floats
+        pl = gp[a0 : k + 2].tolist()
+        px, py, pz = pl[k - a0]
+        best_s, best_d2 = gs[k - a0], (px - x0) ** 2 + (py - x1) ** 2 + (pz - x2) ** 2
+        n = len(g)
         for a in (k - 1, k):  # the segments [a, a + 1] on either side of the nearest grid point
-            if a < 0 or a + 1 >= len(gs):
+            if a < 0 or a + 1 >= n:
                 continue
-            (ax, ay, az), (bx, by, bz) = pl[a], pl[a + 1]
+            (ax, ay, az), (bx, by, bz) = pl[a - a0], pl[a + 1 - a0]
             sx, sy, sz = bx - ax, by - ay, bz - az
             L2 = sx * sx + sy * sy + sz * sz
             if L2 <= 0.0:
                 continue
             u = ((x0 - ax) * sx + (x1 - ay) * sy + (x2 - az) * sz) / L2
-            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            u = 0.0 if u < 0.0 else (min(u, 1.0))
             d2 = (ax + u * sx - x0) ** 2 + (ay + u * sy - x1) ** 2 + (az + u * sz - x2) ** 2
             if d2 < best_d2:
-                best_d2, best_s = d2, gs[a] + u * (gs[a + 1] - gs[a])
+                best_d2, best_s = d2, gs[a - a0] + u * (gs[a + 1 - a0] - gs[a - a0])
         return min(max(best_s, lo), hi)
 
     def tangent(self, s: float) -> np.ndarray | None:
