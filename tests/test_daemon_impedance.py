@@ -350,8 +350,16 @@ def test_its_own_silence_enters_fault_without_a_second_event(holding):
 
 
 def _contract(rig, c: dict, seq: int) -> None:
+    """Put contract ``c`` into the slot as the gateway does: compiled against the anchor the impedance
+    process published (kpid.daemon.offloop_compile), its plan beside its JSON."""
+    from kpid.daemon.contract_slot import write_contract
+    from kpid.daemon.offloop_compile import compile_for_impedance
+    from kpid.wire import Contract, decode
+
     body = json.dumps(c).encode()
-    rig.sh.contract.write(np.array([seq, rig.now], dtype=np.int64).tobytes() + body)
+    rig.sh.kstate.read()
+    plan, _s = compile_for_impedance(decode(body, Contract), rig.sh.kstate.local, (rig.now - T0) * 1e-9)
+    write_contract(rig.sh.contract, seq, rig.now, body, plan)
 
 
 LINE = {"version": 1, "id": "line-a", "specs": [],
@@ -447,20 +455,37 @@ def test_a_torque_clamp_saturated_longer_than_clamp_saturation_s_faults(holding)
     assert_damping(rig.command())
 
 
-def test_a_contract_that_cannot_run_from_here_is_rejected_and_the_hold_goes_on(holding):
+def test_a_contract_that_cannot_run_from_here_is_refused_by_the_off_loop_compile(holding):
     """A circle whose centre is the hand itself (radius 0 from the current pose) cannot be compiled:
-    the tick emits ``rejected`` with the field, keeps holding, and writes a normal command."""
+    the gateway's compile (against the pose the impedance process published) raises naming the
+    field, so the contract never reaches the slot and the hold goes on."""
+    from kpid.daemon.offloop_compile import compile_for_impedance
+    from kpid.kernel.plan import PlanError
+    from kpid.wire import Contract, decode
+
     rig = holding
     p = rig.imp.k.reference["right"].target.pos.tolist()  # the motion starts from the reference
     bad = {"version": 1, "id": "circle-here", "specs": [],
            "motions": {"left": None, "right": {"type": "circle", "centre_m": p, "axis": [0.0, 1.0, 0.0],
                                                 "revolutions": 1.0, "rate_rad_s": 1.0, "frame": "world"}}}
-    _contract(rig, bad, 1)
+    rig.sh.kstate.read()
+    with pytest.raises(PlanError) as exc:
+        compile_for_impedance(decode(json.dumps(bad).encode(), Contract), rig.sh.kstate.local, 0.0)
+    assert exc.value.path == "motions.right.centre_m" and "axis" in exc.value.reason
     rig.tick(2)
-    ev = rig.events()
-    rej = [e for e in ev if e["kind"] == "rejected"]
-    assert rej and rej[0]["contract_id"] == "circle-here" and rej[0]["errors"][0]["path"].startswith("motions.right")
     assert rig.imp.mode == "hold" and rig.command().get_int("damping") == 0
+
+
+def test_a_contract_slot_without_a_compiled_plan_is_rejected_not_compiled_in_the_tick(holding):
+    """The impedance process never compiles (issue 15 §1): a contract written without its plan
+    (an old writer) is a ``rejected`` event saying so, and the hold goes on uncompiled."""
+    rig = holding
+    body = json.dumps({**LINE, "id": "raw"}).encode()
+    rig.sh.contract.write(np.array([1, rig.now, len(body)], dtype=np.int64).tobytes() + body)
+    rig.tick(2)
+    rej = [e for e in rig.events() if e["kind"] == "rejected"]
+    assert rej and "no compiled plan" in rej[0]["reason"]
+    assert rig.imp.mode == "hold" and rig.command().get_int("damping") == 0 and rig.imp.k.compiles == 0
 
 
 def test_a_second_fault_cause_while_in_fault_is_still_an_event(holding):

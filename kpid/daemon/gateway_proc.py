@@ -221,6 +221,7 @@ class GatewayChild(Child):
     # -- contracts -----------------------------------------------------------------------------
     def accept(self, data: bytes, source: str = "submit"):
         """Validate and (if valid and the mode allows) publish a contract; returns the SubmitReply."""
+        from kpid.errors import KpidError
         from kpid.wire import FieldError, SubmitReply, accept_contract, encode
 
         now = time.monotonic_ns()
@@ -240,18 +241,39 @@ class GatewayChild(Child):
             self._event("rejected", now, contract_id=contract.id, reason=why, detail={"source": source},
                         errors=reply.errors)
             return reply
+        try:
+            plan, compile_s = self._compile(contract)
+        except KpidError as exc:  # PlanError / CompileRefused: cannot run from the current pose, or not yet
+            path, why = getattr(exc, "path", "$") or "$", getattr(exc, "reason", str(exc))
+            reply = SubmitReply(accepted=False, id=contract.id, errors=[FieldError(path=path, reason=why)])
+            self._event("rejected", now, contract_id=contract.id, reason=f"cannot run from the current pose: {why}",
+                        detail={"source": source}, errors=reply.errors)
+            return reply
         body = encode(contract)
         with self.lock:
             self.contract_seq += 1
             seq = self.contract_seq
-            write_contract(self.sh.contract, seq, now, body)
+            write_contract(self.sh.contract, seq, now, body, plan)
             self.contracts[seq] = contract
             for old in [s for s in self.contracts if s <= seq - _KEEP_CONTRACTS]:
                 del self.contracts[old]
             push_json(self.log, "/contract", now, body)
         self._event("accepted", now, contract_id=contract.id, reason=f"contract accepted ({source})",
-                    detail={"seq": seq, "accepted_ns": now, "source": source})
+                    detail={"seq": seq, "accepted_ns": now, "source": source, "compile_ms": round(compile_s * 1e3, 3)})
         return reply
+
+    def _compile(self, contract) -> tuple[bytes, float]:
+        """The contract compiled here, off the control loops (issue 15 §1), against the pose the
+        impedance process last published: (packed plan, compile time [s])."""
+        from kpid.daemon.offloop_compile import compile_for_impedance
+
+        tls = self.__dict__.setdefault("_tls", threading.local())
+        rec = getattr(tls, "kstate", None)
+        if rec is None:  # this thread's own copy (the loop thread refreshes sh.kstate.local)
+            rec = tls.kstate = L.KSTATE.record()
+        if self.sh.kstate.slot.read_record(rec) <= 0:
+            rec["t_ns"][0] = 0
+        return compile_for_impedance(contract, rec, self.t_kernel(time.monotonic_ns()))
 
     def _rejected_event(self, now: int, reply, reason: str, source: str) -> None:
         """The ``rejected`` event of a rejection; never raises (a put has no other answer)."""

@@ -3,7 +3,8 @@
 The rules (modes, faults, contract progress) are the mode-and-safety machine's
 (:mod:`kpid.kernel.safety`), the same object the lockstep simulator runs; this process does the
 I/O around it. Per tick: read the newest LowState and wrench estimate, take a newly accepted
-contract from the ``contract`` slot and streamed targets from the ``ref_*`` slots, run
+contract's plan (compiled by the gateway, :mod:`kpid.daemon.offloop_compile`; this process never
+compiles) from the ``contract`` slot and streamed targets from the ``ref_*`` slots, run
 :meth:`GuardedKernel.tick`, write the LowCmd (the controller's, or the damping command: kp 0,
 dq* 0, kd = ``safety.damping_kd_nms_rad``, tau 0), publish the events (a fault event carries
 ``damping_ns``: when the damping LowCmd was written), the ``imp`` record, and at 100 Hz the
@@ -34,7 +35,8 @@ import numpy as np
 
 from kpid.backend.lowlevel import LowCmd, LowState
 from kpid.daemon import layout as L
-from kpid.daemon.contract_slot import read_contract
+from kpid.daemon.anchor import write_anchor
+from kpid.daemon.contract_slot import read_plan
 from kpid.daemon.convert import cmd_to_rec, rec_to_state
 from kpid.daemon.events import EventSink
 from kpid.daemon.logrec import BIN, LOWCMD_LOG, MOTION_CODE, REF_LOG, TOPIC_ID
@@ -253,14 +255,25 @@ class ImpedanceChild(Child):
         if s == self.contract_slot_seen or s & 1:
             return
         self.contract_slot_seen = s
-        got = read_contract(slot)
+        got = read_plan(slot)
         if got is None:
             return
-        seq, acc_ns, c = got
-        if self.ctl.get_int("shutdown") != L.RUN:
-            self.events.emit("rejected", now, c.id, "not applied: daemon is stopping", {"seq": seq})
+        seq, acc_ns, data = got
+        # the gateway compiled it (kpid.daemon.offloop_compile): this tick only restores it, a copy
+        # bounded by the slot's size, and never compiles (issue 15 §1)
+        from kpid.kernel.plan_codec import unpack_plan
+
+        try:
+            if not data:
+                raise ValueError("no compiled plan in the contract slot (the writer must compile it)")
+            plan = unpack_plan(data)
+        except Exception as exc:  # noqa: BLE001 - a bad slot must not stop the loop
+            self.events.emit("rejected", now, None, f"not applied: {exc}", {"seq": seq})
             return
-        self.guard.submit(c, now, seq, acc_ns)
+        if self.ctl.get_int("shutdown") != L.RUN:
+            self.events.emit("rejected", now, plan.contract_id, "not applied: daemon is stopping", {"seq": seq})
+            return
+        self.guard.submit(plan, now, seq, acc_ns)
 
     def _theta_in(self) -> None:
         """θ from the adaptation process, if it belongs to the contract running now."""
@@ -382,6 +395,8 @@ class ImpedanceChild(Child):
             "contract_id": self.contract_id, "applied_seq": self.applied_seq, "mode_cmd_seq": self.cmd_seen,
             "mode_cmd_ok": self.cmd_ok, "mode_cmd_reason": self.cmd_reason, "faults": getattr(self, "faults", 0),
             "streams": getattr(self, "stream_stats", None),
+            # contracts this process compiled itself: always 0, the gateway compiles (issue 15 §1)
+            "kernel_compiles": self.k.compiles,
         }).encode())
         self._stream_dirty = False
         self._stream_info_ns = time.monotonic_ns()
@@ -506,5 +521,6 @@ class ImpedanceChild(Child):
                 v["limit"][:] = act
         r["phase"][0] = phase
         r["progress"][0] = k.progress() if plan is not None else 0.0
+        write_anchor(k, r)
         self.sh.kstate.write(r)
 

@@ -15,7 +15,8 @@ region             writer       content                                     read
 ``wrench``         estimator    palm wrench estimates (200 Hz), bias        impedance, gateway
 ``theta``          adaptation   θ per hand + per-spec report (100 Hz)       impedance, gateway
 ``ref_left/right`` gateway      newest streamed palm target per hand        impedance
-``contract``       gateway      newest accepted contract (seq, JSON)        impedance, adaptation
+``contract``       gateway      newest accepted contract (seq, JSON) and    impedance, adaptation
+                                its compiled plan (msgpack)
 ``mode_req``       gateway      JSON mode command request                   supervisor
 ``mode_rep``       supervisor   JSON reply to it                            gateway
 ``task``           backend      JSON demo-task status (10 Hz)               supervisor, gateway
@@ -114,9 +115,13 @@ HAND_STATE_FIELDS = [
     ("palm_pos", 3, "f"), ("palm_quat", 4, "f"), ("twist", 6, "f"), ("K", 36, "f"), ("D", 36, "f"), ("rho", 1, "f"),
     ("ff", 6, "f"), ("lead", 1, "f"), ("gate", 1, "f"), ("done", 1, "f"), ("stale", 1, "f"), ("phase", 1, "f"),
     ("progress", 1, "f"), ("confidence", 1, "f"), ("limit", 7, "f"),
+    # where a contract applied now would start (kpid.daemon.anchor: the gateway compiles from it)
+    ("start_pos", 3, "f"), ("start_rot", 9, "f"),
 ]
 KSTATE = Layout(
-    [("t_ns", 1, "i"), ("applied_seq", 1, "i"), ("mode", 1, "i"), ("phase", 1, "f"), ("progress", 1, "f")]
+    [("t_ns", 1, "i"), ("applied_seq", 1, "i"), ("mode", 1, "i"), ("phase", 1, "f"), ("progress", 1, "f"),
+     # the frames a contract may name, (R, p) into the kernel world (kpid.daemon.anchor)
+     ("pelvis_rot", 9, "f"), ("torso_rot", 9, "f"), ("torso_pos", 3, "f"), ("has_torso", 1, "i")]
     + [(f"{h}.{n}", k, t) for h in ("left", "right") for n, k, t in HAND_STATE_FIELDS]
 )
 
@@ -153,10 +158,13 @@ REF = Layout([
     ("pos", 3, "f"), ("quat", 4, "f"),
 ])
 
-CONTRACT_HDR = 16  # [i64 contract seq][i64 accepted_ns] then the contract JSON
+CONTRACT_HDR = 24  # [i64 contract seq][i64 accepted_ns][i64 JSON bytes] then the JSON, then the plan
+#: Most bytes of a compiled plan (kpid.kernel.plan_codec): two 256-waypoint cores with their 4,096-point
+#: grids take ~370 kB; the gateway rejects a contract whose plan would not fit.
+PLAN_MAX_BYTES = 1 << 19
 
 JSON_SMALL = 8192
-CONTRACT_BYTES = WL.MAX_MESSAGE_BYTES + 64
+CONTRACT_BYTES = WL.MAX_MESSAGE_BYTES + PLAN_MAX_BYTES + 64
 DEMO_BYTES = 1 << 18
 
 RING_BYTES = {

@@ -232,6 +232,11 @@ def compile_contract(contract: Contract, palms: dict[str, tuple[np.ndarray, np.n
 def specs_from_contract(contract: Contract) -> list[SpecDef]:
     """The contract's specs as the kernel sees them (they do not depend on the robot's state, so
     a process that only adapts, like the daemon's adaptation loop, can build them alone)."""
+    return specs_from_wire(contract.specs)
+
+
+def specs_from_wire(specs) -> list[SpecDef]:
+    """:func:`specs_from_contract` of a contract's ``specs`` list (wire :class:`~kpid.wire.Spec`)."""
     return [
         SpecDef(
             index=i,
@@ -245,5 +250,5 @@ def specs_from_contract(contract: Contract) -> list[SpecDef]:
             name=s.name or f"{i}",
             stiffness=s.stiffness,
         )
-        for i, s in enumerate(contract.specs)
+        for i, s in enumerate(specs)
     ]

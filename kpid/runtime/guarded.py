@@ -46,6 +46,12 @@ class PendingEvent:
     errors: list = field(default_factory=list)
 
 
+def contract_id_of(contract) -> str:
+    """The id of a wire Contract or of a ContractPlan compiled from one."""
+    cid = getattr(contract, "contract_id", None)
+    return cid if cid is not None else contract.id
+
+
 class GuardedKernel:
     """ArmKernel + SafetyMachine (see the module docstring).
 
@@ -124,10 +130,12 @@ class GuardedKernel:
 
     # -- inputs --------------------------------------------------------------------------------
     def submit(self, contract, now_ns: int, seq: int = 0, accepted_ns: int = 0) -> bool:
-        """Queue a validated contract for the next tick; refused (a ``rejected`` event) unless the
-        mode is ``hold`` or ``active``."""
+        """Queue a validated contract (or a :class:`~kpid.kernel.plan.ContractPlan` compiled from one
+        off the loop) for the next tick; refused (a ``rejected`` event) unless the mode is ``hold``
+        or ``active``."""
         if not self.machine.accepts_contracts:
-            self.emit("rejected", now_ns, contract.id, f"not applied: daemon is in {self.mode.label}", {"seq": seq})
+            self.emit("rejected", now_ns, contract_id_of(contract), f"not applied: daemon is in {self.mode.label}",
+                      {"seq": seq})
             return False
         self.kernel.submit(contract)
         self.pending = (seq, accepted_ns, contract)
@@ -191,7 +199,7 @@ class GuardedKernel:
                 self.pending = None
                 from kpid.wire import FieldError
 
-                self.emit("rejected", now_ns, c.id, f"cannot run from the current pose: {exc}", {"seq": seq},
+                self.emit("rejected", now_ns, contract_id_of(c), f"cannot run from the current pose: {exc}", {"seq": seq},
                           [FieldError(path=getattr(exc, "path", "$") or "$", reason=getattr(exc, "reason", str(exc)))])
                 ok = k.control_tick(state, t, out_cmd)
         except Exception as exc:  # noqa: BLE001 - a kernel bug: damp now rather than die
@@ -205,7 +213,7 @@ class GuardedKernel:
             self.pending = None
             plan = k.plan
             self.applied_seq = seq
-            info = ContractInfo(c.id, plan.duration_s, plan.timeout_s, plan.open_ended,
+            info = ContractInfo(plan.contract_id, plan.duration_s, plan.timeout_s, plan.open_ended,
                                 tuple(k.is_stream(h) and plan.moving[h] for h in HANDS))
             self.machine.applied(t, info, {"seq": seq, "accepted_ns": acc_ns, "applied_ns": now_ns,
                                            "latency_s": round((now_ns - acc_ns) * 1e-9, 6) if acc_ns else None})

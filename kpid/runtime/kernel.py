@@ -111,7 +111,10 @@ class ArmKernel:
         self.last_commands: dict[str, ArmCommand] | None = None
         self.fault_reason = ""
         self.fault_code: Fault | None = None
-        self._pending: Contract | None = None
+        self._pending: Contract | ContractPlan | None = None
+        #: contracts this kernel compiled itself (the lockstep; the daemon's impedance process is
+        #: handed plans compiled in the gateway and keeps this at 0: tests check it)
+        self.compiles = 0
         self._kin_key: tuple[int, int, int] | None = None  # (seq, tick, t_ns) of the state the kinematics are of
         self._theta_from: dict[str, Theta] | None = None
         self._theta_blend = {h: theta_default(cfg.impedance) for h in HANDS}
@@ -123,8 +126,9 @@ class ArmKernel:
 
     # -- contracts ---------------------------------------------------------------------------------
 
-    def submit(self, contract: Contract) -> None:
-        """Queue a validated contract; it is applied at the start of the next control tick."""
+    def submit(self, contract: Contract | ContractPlan) -> None:
+        """Queue a validated contract, or a plan compiled from one elsewhere (the daemon's gateway,
+        :mod:`kpid.kernel.plan_codec`); it is applied at the start of the next control tick."""
         self._pending = contract
 
     def drop_pending(self) -> None:
@@ -132,8 +136,8 @@ class ArmKernel:
         self._pending = None
 
     @property
-    def pending(self) -> Contract | None:
-        """The contract queued by :meth:`submit` and not yet applied (or None)."""
+    def pending(self) -> Contract | ContractPlan | None:
+        """The contract (or plan) queued by :meth:`submit` and not yet applied (or None)."""
         return self._pending
 
     def follow_specs(self, contract: Contract | None) -> None:
@@ -206,22 +210,34 @@ class ArmKernel:
             frames["torso"] = torso
         return frames
 
-    def _apply(self, contract: Contract, t: float, kin) -> None:
+    def start_poses(self, kin=None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per hand (pos, rot) a contract's motion starts from: the current conditioned reference
+        where there is one (no jump), else the measured palm (``kin``, default the last pass)."""
+        kin = self.kin.palms if kin is None else kin
         palms = {}
         for h in HANDS:
             ref = self.reference[h]
-            # start from the current conditioned reference where there is one (no jump)
             if ref is not None:
                 palms[h] = (ref.target.pos.copy(), ref.target.rot.copy())
             else:
                 palms[h] = (kin[h].pos.copy(), kin[h].rot.copy())
-        # Compiled here, inside the control tick (issue 15 §1): bounded, not removed. The validation
-        # limits (kpid.wire.limits) and the waypoints grid cap keep it to a few ms (tools/bench_compile.py).
-        # To take it off the loop: the cores depend on the start pose only through `palms`, so the
-        # gateway (or a worker) could compile from the last published palm pose, ship the cores'
-        # ready tables through the contract slot, and _apply would re-anchor them to the current
-        # reference (a small replace() blend covers the difference) — not done yet.
-        plan = compile_contract(contract, palms, self.frames(), t)
+        return palms
+
+    def _apply(self, pending: Contract | ContractPlan, t: float, kin) -> None:
+        if isinstance(pending, ContractPlan):
+            # compiled off the loop (the daemon's gateway, issue 15 §1) from the pose the control side
+            # last published: the refgen's replace() blends the few-mm offset between that pose and the
+            # current reference out over motion.ramp_s (none while holding: the reference stood still);
+            # a stream's clock starts now. Cost: O(1) per hand, no compile.
+            plan = pending
+            for h in HANDS:
+                core = plan.cores[h]
+                if core.is_stream and core.t0 != t:
+                    core.restart_at(t)
+        else:
+            # the lockstep (no deadlines) compiles in the tick, from exactly the current reference
+            self.compiles += 1
+            plan = compile_contract(pending, self.start_poses(kin), self.frames(), t)
         for h in HANDS:
             gen = self.refgen[h]
             if gen.started:

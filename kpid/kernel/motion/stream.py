@@ -149,6 +149,16 @@ class StreamCore(MotionCore):
             self._vel = self._omega = _ZERO3
         self._hold = MotionSample(readonly(np.array(p1, dtype=float)), R1, _ZERO3, _ZERO3)
 
+    def restart_at(self, t0: float) -> None:
+        """Move the start to kernel time ``t0`` [s]: a core compiled ahead of its apply (in the
+        daemon's gateway) starts its clock when it is applied. Only before any target."""
+        t0 = float(t0)
+        if self.n_pushed:
+            raise MotionCoreError("restart_at: the stream has accepted targets already", self.n_pushed)
+        if not math.isfinite(t0):
+            raise MotionCoreError("t0: must be finite", t0)
+        self.t0 = self._t_newest = self._ts = t0
+
     def stale(self, t: float) -> bool:
         """True when the newest target is older than ``staleness_s`` at kernel time ``t`` [s]."""
         return (t - self._t_newest) > self.staleness_s

@@ -66,7 +66,7 @@ class WaypointsCore(MotionCore):
             T.append(t)
         self.times = tuple(T)
         self.positions = readonly(np.array(P))
-        self.rotations = tuple(R)
+        self.rotations = readonly(np.array(R))  # (n + 1, 3, 3): one array, cheap to ship
         self.s_end = T[-1]
         self._coef = readonly(_clamped_spline(np.array(T), self.positions))  # (nseg, 4, 3)
         self._h = tuple(T[i + 1] - T[i] for i in range(len(T) - 1))
