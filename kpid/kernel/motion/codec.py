@@ -17,8 +17,6 @@ shipped. After restoring, a class's ``_lazy()`` (if it has one) resets those cac
 
 from __future__ import annotations
 
-from typing import Union
-
 import msgspec
 import numpy as np
 
@@ -30,7 +28,7 @@ from kpid.kernel.motion.line import LineCore
 from kpid.kernel.motion.stream import StreamCore
 from kpid.kernel.motion.waypoints import WaypointsCore
 
-__all__ = ["CLASSES", "CoreCodecError", "Value", "Arr", "Obj", "Tup", "Dct", "core_to_data", "core_from_data"]
+__all__ = ["CLASSES", "Arr", "CoreCodecError", "Dct", "Obj", "Tup", "Value", "core_from_data", "core_to_data"]
 
 #: The classes a shipped core may contain, by name.
 CLASSES: dict[str, type] = {c.__name__: c for c in (HoldCore, LineCore, CircleCore, WaypointsCore, StreamCore,
@@ -61,18 +59,18 @@ class Obj(msgspec.Struct, tag="o", array_like=True):
     """An instance of an allow-listed class, by its attributes."""
 
     cls: str
-    fields: dict[str, "Value"]
+    fields: dict[str, Value]
 
 
 class Tup(msgspec.Struct, tag="t", array_like=True):
-    items: list["Value"]
+    items: list[Value]
 
 
 class Dct(msgspec.Struct, tag="d", array_like=True):
-    items: dict[str, "Value"]
+    items: dict[str, Value]
 
 
-Value = Union[None, bool, int, float, str, Arr, Obj, Tup, Dct]
+Value = None | bool | int | float | str | Arr | Obj | Tup | Dct
 
 
 def _fields(obj) -> tuple[str, ...]:
