@@ -8,6 +8,7 @@ into the backend, and writes the supervisor's ``ctl`` and the estimator's ``wren
 from __future__ import annotations
 
 import json
+import math
 import os
 
 import numpy as np
@@ -625,3 +626,93 @@ def test_theta_from_the_adaptation_process_drives_the_running_contract_only(hold
         got = rig.imp.k.theta["right"].stiffness[0, 0]
         assert got == pytest.approx(k_xx), (seq, got)
     assert rig.imp.k.rho["right"] == 0.5
+
+
+# -- issue 15 §1: the impedance tick never compiles ----------------------------------------------
+
+
+def _no_compile(monkeypatch):
+    """compile_contract raises wherever the impedance process could reach it."""
+    import kpid.kernel.plan as plan_mod
+    import kpid.runtime.kernel as kernel_mod
+
+    def forbidden(*_a, **_k):
+        raise AssertionError("compile_contract called in the impedance process")
+
+    monkeypatch.setattr(kernel_mod, "compile_contract", forbidden)
+    monkeypatch.setattr(plan_mod, "compile_contract", forbidden)
+
+
+def test_the_anchor_the_gateway_compiles_from_is_the_kernels_start_pose_exactly(holding):
+    """kstate carries each hand's start pose (the conditioned reference) and the frames as full
+    matrices: while holding, what the gateway reads back is what the kernel would compile from."""
+    from kpid.daemon.anchor import read_anchor
+
+    rig = holding
+    rig.tick(1)
+    while rig.imp.tick % rig.imp.every != 1:  # the last tick published kstate (the frames move a little per tick)
+        rig.tick(1)
+    rig.sh.kstate.read()
+    palms, frames = read_anchor(rig.sh.kstate.local)
+    k = rig.imp.k
+    for h, (pos, rot) in k.start_poses().items():
+        assert np.array_equal(palms[h][0], pos) and np.array_equal(palms[h][1], rot)
+    for name, (R, p) in k.frames().items():
+        assert np.array_equal(frames[name][0], R) and np.array_equal(frames[name][1], p)
+
+
+def test_the_largest_accepted_waypoints_contract_is_applied_without_compiling_in_the_tick(holding, monkeypatch):
+    """256 waypoints over 600 s (the acceptance limits' maximum; its compile is the costliest there
+    is) compiled as the gateway does, then applied with compile_contract forbidden: the tick applies
+    it (active, applied event), the kernel's compile counter stays 0, and the restored core has built
+    the tables of the one segment it sampled, not 256."""
+    from kpid.wire import accept_contract
+
+    rig = holding
+    p0 = rig.imp.k.reference["right"].target.pos
+    wps = [{"pos_m": (p0 + [0.01 * math.sin(0.3 * k), 0.0, 0.01 * math.cos(0.3 * k) - 0.01]).tolist(),
+            "time_s": 600.0 * (k + 1) / 256} for k in range(256)]
+    doc = {"version": 1, "id": "wp-max", "specs": [],
+           "motions": {"left": None, "right": {"type": "waypoints", "frame": "world", "waypoints": wps}}}
+    c, reply = accept_contract(json.dumps(doc).encode(), rig.imp.cfg.safety)
+    assert c is not None, reply.errors
+    _contract(rig, doc, 1)
+    _no_compile(monkeypatch)
+    rig.tick(3)
+    k = rig.imp.k
+    assert rig.imp.mode == "active" and rig.imp.applied_seq == 1 and k.compiles == 0
+    assert [e["contract_id"] for e in rig.events() if e["kind"] == "applied"] == ["wp-max"]
+    assert len(k.refgen["right"].core._segs) == 1
+    assert json.loads(rig.sh.imp_info.read_bytes()[1])["kernel_compiles"] == 0
+
+
+def test_a_contract_replacing_a_moving_one_starts_from_the_current_reference_without_a_jump(holding, monkeypatch):
+    """Mid-motion replacement with a plan compiled from the anchor published up to 10 ms earlier: the
+    reference has moved since, so the new core starts a few mm away; the replace blend absorbs that
+    (it is active right after the apply), and the reference's step per tick across the switch stays
+    what the motion's own speed gives, no jump."""
+    rig = holding
+    fast = {"left": None, "right": {"type": "line", "offset_m": [0.06, 0.0, 0.0], "duration_s": 0.6}}
+    _contract(rig, {**LINE, "id": "first", "motions": fast}, 1)
+    rig.tick(1)
+    pos = [rig.imp.k.reference["right"].target.pos.copy()]
+    for _ in range(120):  # into the line's fast middle; the anchor is from the last 100 Hz publication
+        rig.tick(1)
+        pos.append(rig.imp.k.reference["right"].target.pos.copy())
+    while rig.imp.tick % rig.imp.every != 3:  # the anchor (kstate, every 5th tick) is 2 ticks old
+        rig.tick(1)
+        pos.append(rig.imp.k.reference["right"].target.pos.copy())
+    second = {"left": None, "right": {"type": "line", "offset_m": [0.0, 0.0, 0.03], "duration_s": 0.5}}
+    _contract(rig, {**LINE, "id": "second", "motions": second}, 2)  # compiled on the gateway's behalf
+    _no_compile(monkeypatch)
+    rig.tick(1)
+    k = rig.imp.k
+    assert k.contract_id == "second" and k.compiles == 0
+    assert k.refgen["right"]._blend is not None  # the anchor was behind the moving reference
+    pos.append(k.reference["right"].target.pos.copy())
+    for _ in range(60):
+        rig.tick(1)
+        pos.append(k.reference["right"].target.pos.copy())
+    steps = np.linalg.norm(np.diff(np.array(pos), axis=0), axis=1)
+    before = steps[:115].max()  # the first line's fastest step (1.875 x 0.1 m/s x 2 ms)
+    assert steps[115:].max() <= 1.2 * before, (steps[115:].max(), before)
