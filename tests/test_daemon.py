@@ -423,6 +423,49 @@ def test_malformed_and_1000_mutated_contracts_are_rejected_naming_a_field_withou
     assert any(r["burst"] <= r["allowed"] for r in results), results
 
 
+WPDOS = {"id": "wpdos", "motions": {"right": {"type": "waypoints", "frame": "pelvis", "waypoints": [
+    {"pos_m": [0.3, -0.15, -0.1], "time_s": 1.0}, {"pos_m": [0.3, -0.15, -0.08], "time_s": 3600.0}]}}, "specs": []}
+
+
+def _imp_info(daemon) -> dict:
+    """The impedance process's info slot, read from the daemon's shared memory."""
+    from kpid.daemon import layout as L
+    from kpid.daemon.shm import Arena
+
+    name = sorted(Path("/dev/shm").glob(f"kpid-{daemon.robot}-*"))[0].name
+    arena = Arena.attach(name, L.regions())
+    try:
+        sh = L.Shared(arena)
+        return json.loads(sh.imp_info.read_bytes()[1])
+    finally:
+        arena.close()
+
+
+def test_the_issues_3600_s_contract_is_rejected_and_the_longest_accepted_one_is_compiled_off_the_loop(daemon):
+    """Issue 15 §1: the issue's contract (a 3600 s waypoints path that stalled the 500 Hz loop for
+    seconds) is rejected naming the waypoint's time; the same path at 600 s (the longest accepted)
+    is compiled in the gateway (the accepted event reports the compile's time) and applied by the
+    impedance process, whose compile counter stays 0: its tick restores the plan, never compiles.
+    (No wall-clock assertion: the bench, tools/bench_apply.py, measures the ticks.)"""
+    daemon.ensure_hold()
+    r = daemon.get("contract/submit", json.dumps(WPDOS).encode())
+    assert r["accepted"] is False and [e["path"] for e in r["errors"]] == ["motions.right.waypoints[1].time_s"]
+    assert "3600" in r["errors"][0]["reason"]
+    doc = copy.deepcopy(WPDOS)
+    doc["id"] = "wp600"
+    doc["motions"]["right"]["waypoints"][1]["time_s"] = 600.0
+    since = len(daemon.events)
+    r = daemon.get("contract/submit", json.dumps(doc).encode())
+    assert r["accepted"] is True, r
+    acc = daemon.wait_event("accepted", since)
+    assert acc["contract_id"] == "wp600" and acc["detail"]["compile_ms"] > 0
+    applied = daemon.wait_event("applied", since)
+    assert applied["contract_id"] == "wp600"
+    info = _imp_info(daemon)
+    assert info["kernel_compiles"] == 0 and info["contract_id"] == "wp600"
+    assert daemon.get("mode/hold")["mode"] == "hold"
+
+
 def test_killed_estimator_damps_the_arms_within_50ms_and_reset_returns_to_hold(daemon):
     """SIGKILL of the estimator process: the supervisor notices, the impedance process writes the
     damping command (the fault event carries both times, from the daemon's monotonic clock) less
