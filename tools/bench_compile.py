@@ -1,7 +1,8 @@
 """Compile cost of contracts (issue 15 §1): worst and median ``compile_contract`` time per contract.
 
-``compile_contract`` runs inside the impedance process's control tick (``kpid.runtime.kernel``
-``_apply``), so its cost must be bounded whatever the contract says. This tool compiles a set of
+``compile_contract`` runs in the daemon's gateway (``kpid.daemon.offloop_compile``; the impedance
+tick only restores the plan, ``tools/bench_apply.py`` measures that tick) and in the lockstep's
+control tick; its cost must be bounded whatever the contract says. This tool compiles a set of
 contracts many times each from a fixed palm pose and prints, per contract, the median and worst
 wall time [ms] and the size of the waypoints cores' nearest-point grid:
 

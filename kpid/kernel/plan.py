@@ -1,7 +1,9 @@
 """From a wire :class:`~kpid.wire.Contract` to what the kernel runs: motion cores and specs.
 
-A contract is compiled once, at the cycle it is applied, against the current palm poses
-and the current frames:
+A contract is compiled once against the palm poses it starts from and the current frames: in
+the lockstep at the cycle it is applied; in the daemon in the gateway, off the control loops,
+against the pose the impedance process last published (:mod:`kpid.daemon.offloop_compile`; the
+plan travels as plain data, :mod:`kpid.kernel.plan_codec`). What it builds:
 
 - each hand with a motion gets a :class:`~kpid.kernel.motion.MotionCore` in the kernel's
   world frame (pelvis at the origin, gravity-aligned, pelvis heading), starting where the

@@ -9,7 +9,8 @@ and Zenoh there, the simulated link here).
 
 Per tick: in ``hold``/``active`` with a fresh state, the kernel's control tick fills the arm
 motors of the LowCmd; any exception in it takes the damping path (a contract that cannot be
-compiled from the current pose is rejected first and the tick retried without it). Then the
+compiled from the current pose is rejected first and the tick retried without it: the lockstep
+compiles in the tick; the daemon hands over plans the gateway compiled, so its tick never does). Then the
 machine judges the tick (:class:`~kpid.kernel.safety.Observation`): a fault, or the contract's
 completion, timeout or stall. In ``idle``/``fault`` the arms get the damping command (kp 0,
 dq* 0, kd = ``safety.damping_kd_nms_rad``, tau 0) and the machine only records which causes
