@@ -18,7 +18,9 @@ is the checkout's)::
     PYTHONPATH=/work/main python tools/bench_apply.py --rounds 3
     PYTHONPATH=. python tools/bench_apply.py --rounds 3 --json out.json
 
-Medians over the rounds are printed; on a shared machine, interleave the runs of the two.
+It also reports the step cost of each tick that applied a contract (found from the ``applied``
+event's time in the loop's ring of recent durations). Medians over the rounds are printed; on a
+shared machine, interleave the runs of the two.
 """
 
 from __future__ import annotations
@@ -167,6 +169,28 @@ def snapshot(block) -> dict:
             "hdur": b[T.HDUR0:T.HDUR0 + T.N_BINS].copy(), "hlate": b[T.HLATE0:T.HLATE0 + T.N_BINS].copy()}
 
 
+def apply_tick_us(block, applied_ns: int, stalls_before: int) -> float | None:
+    """Step cost [µs] of the tick that applied a contract (its ``applied`` event's ``applied_ns``
+    is that tick's start), from the loop's ring of recent durations: the tick is found by counting
+    periods back from the last one, so the largest of it and its two neighbours is taken (the
+    start's jitter may shift the count by one). None when releases were skipped meanwhile (the
+    count would be off) or the tick has left the ring."""
+    from kpid.daemon import timing as T
+
+    for _ in range(5):
+        b = np.array(block)
+        if b[T.POS] == b[T.TICKS]:
+            break
+    if int(b[T.STALLS]) != stalls_before:
+        return None
+    back = int(round((int(b[T.LAST_START]) - applied_ns) / int(b[T.PERIOD])))
+    last = int(b[T.TICKS]) - 1
+    idx = last - back
+    if back < 0 or back + 2 >= T.RECENT or idx < 1:
+        return None
+    return max(int(b[T.DUR0 + (i % T.RECENT)]) for i in (idx - 1, idx, idx + 1)) / 1e3
+
+
 def window(a: dict, b: dict) -> dict:
     from kpid.daemon import timing as T
 
@@ -193,6 +217,9 @@ def main() -> int:
     d = Daemon(Path(tempfile.mkdtemp(prefix="kpid-bench-apply-")), f"ba{os.getpid() % 100000}")
     rows = {"quiet": [], "apply": []}
     submitted = accepted = 0
+    apply_ticks: dict[str, list[float]] = {}
+    from kpid.daemon import timing as T
+
     try:
         d.connect()
         d.ensure_hold()
@@ -211,10 +238,19 @@ def main() -> int:
             while time.monotonic() < t_end:
                 cid, body = cons[k % len(cons)]
                 k += 1
+                with d.lock:
+                    n_ev = len(d.events)
+                stalls = int(np.array(block)[T.STALLS])
                 r = d.get("contract/submit", body)
                 submitted += 1
                 accepted += bool(r.get("accepted"))
                 time.sleep(args.every / 2)
+                with d.lock:
+                    ev = [e for e in d.events[n_ev:] if e.get("kind") == "applied" and e.get("contract_id") == cid]
+                if ev:
+                    us = apply_tick_us(block, int(ev[0]["detail"]["applied_ns"]), stalls)
+                    if us is not None:
+                        apply_ticks.setdefault(cid, []).append(us)
                 d.get("contract/submit", HOLD)
                 time.sleep(args.every / 2)
                 if d.get("status").get("mode") == "fault":
@@ -246,8 +282,14 @@ def main() -> int:
         print(f"{name:7s} {med(rs, 'ticks'):6.0f} {med(rs, 'misses'):7.0f} {med(rs, 'stalls'):7.0f}  "
               f"{med(rs, 'step_us', 0):5.0f} / {med(rs, 'step_us', 1):5.0f} / {med(rs, 'step_us', 2):6.0f}    "
               f"{med(rs, 'late_us', 0):5.0f} / {med(rs, 'late_us', 1):5.0f} / {med(rs, 'late_us', 2):6.0f}")
+    allt = sorted(x for v in apply_ticks.values() for x in v)
+    if allt:
+        print(f"the applying tick (max of it and its neighbours) [us]: median {statistics.median(allt):.0f}, "
+              f"p90 {allt[int(0.9 * (len(allt) - 1))]:.0f}, max {allt[-1]:.0f} over {len(allt)} applies; per contract (median/max):")
+        print("  " + ", ".join(f"{c} {statistics.median(v):.0f}/{max(v):.0f}" for c, v in apply_ticks.items()))
     if args.json:
         args.json.write_text(json.dumps({"kpid": str(Path(kpid.__file__).parent.parent), "rows": rows,
+                                         "apply_tick_us": apply_ticks,
                                          "compile_ms": comp, "submitted": submitted, "accepted": accepted,
                                          "applied": applied, "faults": faults}, indent=1))
     return 0
