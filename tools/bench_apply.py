@@ -26,6 +26,7 @@ shared machine, interleave the runs of the two.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -85,7 +86,7 @@ class Daemon:
     def __init__(self, d: Path, robot: str):
         self.robot, self.port = robot, free_port()
         cfg = make_config(d, self.port)
-        self.out = open(d / "daemon.out", "w")
+        self.out = open(d / "daemon.out", "w")  # noqa: SIM115 - the daemon's output for its whole life
         self.proc = subprocess.Popen([sys.executable, "-m", "kpid", "run", "--config", str(cfg), "--robot", robot,
                                       "--no-log"] if _has_no_log() else
                                      [sys.executable, "-m", "kpid", "run", "--config", str(cfg), "--robot", robot],
@@ -96,8 +97,8 @@ class Daemon:
     def connect(self, timeout: float = 150.0) -> None:
         import zenoh
 
-        conf = zenoh.Config.from_json5('{mode: "client", connect: {endpoints: ["tcp/127.0.0.1:%d"]}, '
-                                       'scouting: {multicast: {enabled: false}}}' % self.port)
+        conf = zenoh.Config.from_json5(f'{{mode: "client", connect: {{endpoints: ["tcp/127.0.0.1:{self.port}"]}}, '
+                                       'scouting: {multicast: {enabled: false}}}')
         t_end = time.monotonic() + timeout
         while True:
             if self.proc.poll() is not None:
@@ -143,10 +144,8 @@ class Daemon:
         return L.Shared(self.arena).timing["impedance"]
 
     def stop(self) -> None:
-        try:
+        with contextlib.suppress(Exception):
             self.s.close()
-        except Exception:  # noqa: BLE001
-            pass
         if self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGTERM)
             try:
@@ -157,7 +156,7 @@ class Daemon:
 
 
 def _has_no_log() -> bool:
-    r = subprocess.run([sys.executable, "-m", "kpid", "run", "--help"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "kpid", "run", "--help"], capture_output=True, text=True, check=False)
     return "--no-log" in r.stdout
 
 
@@ -183,7 +182,7 @@ def apply_tick_us(block, applied_ns: int, stalls_before: int) -> float | None:
             break
     if int(b[T.STALLS]) != stalls_before:
         return None
-    back = int(round((int(b[T.LAST_START]) - applied_ns) / int(b[T.PERIOD])))
+    back = round((int(b[T.LAST_START]) - applied_ns) / int(b[T.PERIOD]))
     last = int(b[T.TICKS]) - 1
     idx = last - back
     if back < 0 or back + 2 >= T.RECENT or idx < 1:
