@@ -18,8 +18,9 @@ is the checkout's)::
     PYTHONPATH=/work/main python tools/bench_apply.py --rounds 3
     PYTHONPATH=. python tools/bench_apply.py --rounds 3 --json out.json
 
-It also reports the step cost of each tick that applied a contract (found from the ``applied``
-event's time in the loop's ring of recent durations). Medians over the rounds are printed; on a
+It also reports the longest tick of each slot of ticks that holds an apply (from the loop's ring
+of recent durations: the ticks between a submission and ``--every``/2 later), against the same
+statistic over slots of the quiet windows. Medians over the rounds are printed; on a
 shared machine, interleave the runs of the two.
 """
 
@@ -168,26 +169,19 @@ def snapshot(block) -> dict:
             "hdur": b[T.HDUR0:T.HDUR0 + T.N_BINS].copy(), "hlate": b[T.HLATE0:T.HLATE0 + T.N_BINS].copy()}
 
 
-def apply_tick_us(block, applied_ns: int, stalls_before: int) -> float | None:
-    """Step cost [µs] of the tick that applied a contract (its ``applied`` event's ``applied_ns``
-    is that tick's start), from the loop's ring of recent durations: the tick is found by counting
-    periods back from the last one, so the largest of it and its two neighbours is taken (the
-    start's jitter may shift the count by one). None when releases were skipped meanwhile (the
-    count would be off) or the tick has left the ring."""
+def ring_max_us(block, ticks_before: int) -> float | None:
+    """The longest step [µs] of the ticks run since the loop's tick count was ``ticks_before``, from
+    its ring of recent durations (None if none ran, or they have left the ring)."""
     from kpid.daemon import timing as T
 
     for _ in range(5):
         b = np.array(block)
         if b[T.POS] == b[T.TICKS]:
             break
-    if int(b[T.STALLS]) != stalls_before:
+    n = int(b[T.TICKS])
+    if n <= ticks_before or n - ticks_before > T.RECENT:
         return None
-    back = round((int(b[T.LAST_START]) - applied_ns) / int(b[T.PERIOD]))
-    last = int(b[T.TICKS]) - 1
-    idx = last - back
-    if back < 0 or back + 2 >= T.RECENT or idx < 1:
-        return None
-    return max(int(b[T.DUR0 + (i % T.RECENT)]) for i in (idx - 1, idx, idx + 1)) / 1e3
+    return max(int(b[T.DUR0 + (i % T.RECENT)]) for i in range(ticks_before, n)) / 1e3
 
 
 def window(a: dict, b: dict) -> dict:
@@ -217,6 +211,7 @@ def main() -> int:
     rows = {"quiet": [], "apply": []}
     submitted = accepted = 0
     apply_ticks: dict[str, list[float]] = {}
+    slot_max: dict[str, list[float]] = {"quiet": [], "apply": []}
     from kpid.daemon import timing as T
 
     try:
@@ -228,7 +223,13 @@ def main() -> int:
         for _ in range(args.rounds):
             d.ensure_hold()
             a = snapshot(block)
-            time.sleep(args.window)
+            t_end = time.monotonic() + args.window
+            while time.monotonic() < t_end:  # the same slots as below, without a contract
+                n0 = int(np.array(block)[T.TICKS])
+                time.sleep(args.every / 2)
+                m = ring_max_us(block, n0)
+                if m is not None:
+                    slot_max["quiet"].append(m)
             b = snapshot(block)
             rows["quiet"].append(window(a, b))
             d.ensure_hold()
@@ -237,19 +238,15 @@ def main() -> int:
             while time.monotonic() < t_end:
                 cid, body = cons[k % len(cons)]
                 k += 1
-                with d.lock:
-                    n_ev = len(d.events)
-                stalls = int(np.array(block)[T.STALLS])
+                n0 = int(np.array(block)[T.TICKS])
                 r = d.get("contract/submit", body)
                 submitted += 1
                 accepted += bool(r.get("accepted"))
                 time.sleep(args.every / 2)
-                with d.lock:
-                    ev = [e for e in d.events[n_ev:] if e.get("kind") == "applied" and e.get("contract_id") == cid]
-                if ev:
-                    us = apply_tick_us(block, int(ev[0]["detail"]["applied_ns"]), stalls)
-                    if us is not None:
-                        apply_ticks.setdefault(cid, []).append(us)
+                m = ring_max_us(block, n0)  # the slot's ticks include the one that applied it
+                if m is not None and r.get("accepted"):
+                    slot_max["apply"].append(m)
+                    apply_ticks.setdefault(cid, []).append(m)
                 d.get("contract/submit", HOLD)
                 time.sleep(args.every / 2)
                 if d.get("status").get("mode") == "fault":
@@ -281,14 +278,17 @@ def main() -> int:
         print(f"{name:7s} {med(rs, 'ticks'):6.0f} {med(rs, 'misses'):7.0f} {med(rs, 'stalls'):7.0f}  "
               f"{med(rs, 'step_us', 0):5.0f} / {med(rs, 'step_us', 1):5.0f} / {med(rs, 'step_us', 2):6.0f}    "
               f"{med(rs, 'late_us', 0):5.0f} / {med(rs, 'late_us', 1):5.0f} / {med(rs, 'late_us', 2):6.0f}")
-    allt = sorted(x for v in apply_ticks.values() for x in v)
-    if allt:
-        print(f"the applying tick (max of it and its neighbours) [us]: median {statistics.median(allt):.0f}, "
-              f"p90 {allt[int(0.9 * (len(allt) - 1))]:.0f}, max {allt[-1]:.0f} over {len(allt)} applies; per contract (median/max):")
-        print("  " + ", ".join(f"{c} {statistics.median(v):.0f}/{max(v):.0f}" for c, v in apply_ticks.items()))
+    for name, half in (("quiet", args.every / 2), ("apply", args.every / 2)):
+        v = sorted(slot_max[name])
+        if v:
+            print(f"longest tick per {half:g} s slot [us] ({name}{', the slot holding an apply' if name == 'apply' else ''}): "
+                  f"median {statistics.median(v):.0f}, p90 {v[int(0.9 * (len(v) - 1))]:.0f}, max {v[-1]:.0f} ({len(v)} slots)")
+    if apply_ticks:
+        print("  per contract (median/max): " + ", ".join(f"{c} {statistics.median(v):.0f}/{max(v):.0f}"
+                                                      for c, v in apply_ticks.items()))
     if args.json:
         args.json.write_text(json.dumps({"kpid": str(Path(kpid.__file__).parent.parent), "rows": rows,
-                                         "apply_tick_us": apply_ticks,
+                                         "apply_tick_us": apply_ticks, "slot_max_us": slot_max,
                                          "compile_ms": comp, "submitted": submitted, "accepted": accepted,
                                          "applied": applied, "faults": faults}, indent=1))
     return 0
