@@ -253,6 +253,8 @@ class ArmKernel:
         self._render_theta()
 
     def _render_theta(self) -> None:
+        if self.plan is None or not self.plan.specs:  # nothing to render: spare the apply tick the snapshot
+            return
         resolved = self._resolve(self.motion_snapshot())
         if resolved is None:
             return
