@@ -432,7 +432,7 @@ def _imp_info(daemon) -> dict:
     from kpid.daemon import layout as L
     from kpid.daemon.shm import Arena
 
-    name = sorted(Path("/dev/shm").glob(f"kpid-{daemon.robot}-*"))[0].name
+    name = min(Path("/dev/shm").glob(f"kpid-{daemon.robot}-*")).name
     arena = Arena.attach(name, L.regions())
     try:
         sh = L.Shared(arena)
