@@ -243,10 +243,10 @@ class GatewayChild(Child):
             return reply
         try:
             plan, compile_s = self._compile(contract)
-        except KpidError as exc:  # PlanError / CompileRefused: cannot run from the current pose, or not yet
+        except KpidError as exc:  # PlanError: cannot run from the current pose; CompileRefused: not yet, too large
             path, why = getattr(exc, "path", "$") or "$", getattr(exc, "reason", str(exc))
             reply = SubmitReply(accepted=False, id=contract.id, errors=[FieldError(path=path, reason=why)])
-            self._event("rejected", now, contract_id=contract.id, reason=f"cannot run from the current pose: {why}",
+            self._event("rejected", now, contract_id=contract.id, reason=f"cannot be compiled now: {why}",
                         detail={"source": source}, errors=reply.errors)
             return reply
         body = encode(contract)
