@@ -1,7 +1,9 @@
 """From a wire :class:`~kpid.wire.Contract` to what the kernel runs: motion cores and specs.
 
-A contract is compiled once, at the cycle it is applied, against the current palm poses
-and the current frames:
+A contract is compiled once against the palm poses it starts from and the current frames: in
+the lockstep at the cycle it is applied; in the daemon in the gateway, off the control loops,
+against the pose the impedance process last published (:mod:`kpid.daemon.offloop_compile`; the
+plan travels as plain data, :mod:`kpid.kernel.plan_codec`). What it builds:
 
 - each hand with a motion gets a :class:`~kpid.kernel.motion.MotionCore` in the kernel's
   world frame (pelvis at the origin, gravity-aligned, pelvis heading), starting where the
@@ -232,6 +234,11 @@ def compile_contract(contract: Contract, palms: dict[str, tuple[np.ndarray, np.n
 def specs_from_contract(contract: Contract) -> list[SpecDef]:
     """The contract's specs as the kernel sees them (they do not depend on the robot's state, so
     a process that only adapts, like the daemon's adaptation loop, can build them alone)."""
+    return specs_from_wire(contract.specs)
+
+
+def specs_from_wire(specs) -> list[SpecDef]:
+    """:func:`specs_from_contract` of a contract's ``specs`` list (wire :class:`~kpid.wire.Spec`)."""
     return [
         SpecDef(
             index=i,
@@ -245,5 +252,5 @@ def specs_from_contract(contract: Contract) -> list[SpecDef]:
             name=s.name or f"{i}",
             stiffness=s.stiffness,
         )
-        for i, s in enumerate(contract.specs)
+        for i, s in enumerate(specs)
     ]

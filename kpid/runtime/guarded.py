@@ -9,7 +9,8 @@ and Zenoh there, the simulated link here).
 
 Per tick: in ``hold``/``active`` with a fresh state, the kernel's control tick fills the arm
 motors of the LowCmd; any exception in it takes the damping path (a contract that cannot be
-compiled from the current pose is rejected first and the tick retried without it). Then the
+compiled from the current pose is rejected first and the tick retried without it: the lockstep
+compiles in the tick; the daemon hands over plans the gateway compiled, so its tick never does). Then the
 machine judges the tick (:class:`~kpid.kernel.safety.Observation`): a fault, or the contract's
 completion, timeout or stall. In ``idle``/``fault`` the arms get the damping command (kp 0,
 dq* 0, kd = ``safety.damping_kd_nms_rad``, tau 0) and the machine only records which causes
@@ -44,6 +45,12 @@ class PendingEvent:
     reason: str = ""
     detail: dict = field(default_factory=dict)
     errors: list = field(default_factory=list)
+
+
+def contract_id_of(contract) -> str:
+    """The id of a wire Contract or of a ContractPlan compiled from one."""
+    cid = getattr(contract, "contract_id", None)
+    return cid if cid is not None else contract.id
 
 
 class GuardedKernel:
@@ -124,10 +131,12 @@ class GuardedKernel:
 
     # -- inputs --------------------------------------------------------------------------------
     def submit(self, contract, now_ns: int, seq: int = 0, accepted_ns: int = 0) -> bool:
-        """Queue a validated contract for the next tick; refused (a ``rejected`` event) unless the
-        mode is ``hold`` or ``active``."""
+        """Queue a validated contract (or a :class:`~kpid.kernel.plan.ContractPlan` compiled from one
+        off the loop) for the next tick; refused (a ``rejected`` event) unless the mode is ``hold``
+        or ``active``."""
         if not self.machine.accepts_contracts:
-            self.emit("rejected", now_ns, contract.id, f"not applied: daemon is in {self.mode.label}", {"seq": seq})
+            self.emit("rejected", now_ns, contract_id_of(contract), f"not applied: daemon is in {self.mode.label}",
+                      {"seq": seq})
             return False
         self.kernel.submit(contract)
         self.pending = (seq, accepted_ns, contract)
@@ -191,7 +200,7 @@ class GuardedKernel:
                 self.pending = None
                 from kpid.wire import FieldError
 
-                self.emit("rejected", now_ns, c.id, f"cannot run from the current pose: {exc}", {"seq": seq},
+                self.emit("rejected", now_ns, contract_id_of(c), f"cannot run from the current pose: {exc}", {"seq": seq},
                           [FieldError(path=getattr(exc, "path", "$") or "$", reason=getattr(exc, "reason", str(exc)))])
                 ok = k.control_tick(state, t, out_cmd)
         except Exception as exc:  # noqa: BLE001 - a kernel bug: damp now rather than die
@@ -205,7 +214,7 @@ class GuardedKernel:
             self.pending = None
             plan = k.plan
             self.applied_seq = seq
-            info = ContractInfo(c.id, plan.duration_s, plan.timeout_s, plan.open_ended,
+            info = ContractInfo(plan.contract_id, plan.duration_s, plan.timeout_s, plan.open_ended,
                                 tuple(k.is_stream(h) and plan.moving[h] for h in HANDS))
             self.machine.applied(t, info, {"seq": seq, "accepted_ns": acc_ns, "applied_ns": now_ns,
                                            "latency_s": round((now_ns - acc_ns) * 1e-9, 6) if acc_ns else None})
