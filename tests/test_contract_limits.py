@@ -174,3 +174,86 @@ def test_door_contracts_pass_the_limits(seed):
     assert len(cs) == 8
     for c in cs:
         assert validate_contract(c, SAFETY) == [], c.id
+
+
+# -- §2 leftovers: circles without a radius, torque bands, the min-jerk peak, `kpid send` ---------
+
+
+def _paths(c, safety=SAFETY):
+    return [e.path for e in validate_contract(c, safety)]
+
+
+def test_circle_without_radius_in_a_palm_frame_is_checked_with_its_known_radius():
+    # in a palm frame the palm starts at the origin: the radius from geometry is the origin's
+    # distance to the axis line, known at validation
+    on_axis = _circle(frame="right_palm", centre_m=[0.0, 0.0, 0.2], axis=[0.0, 0.0, 1.0])
+    errs = validate_contract(on_axis, SAFETY)
+    assert [e.path for e in errs] == ["motions.right.centre_m"] and "passes through the palm" in errs[0].reason
+    far = _circle(frame="right_palm", centre_m=[0.0, 1.6, 0.0], axis=[0.0, 0.0, 1.0])
+    errs = validate_contract(far, SAFETY)
+    assert [e.path for e in errs] == ["motions.right.centre_m"] and "1.6 m" in errs[0].reason
+    fast = _circle(frame="right_palm", centre_m=[0.0, 0.5, 0.0], axis=[0.0, 0.0, 1.0], rate_rad_s=4.0)
+    errs = validate_contract(fast, SAFETY)
+    assert [e.path for e in errs] == ["motions.right.rate_rad_s"] and "2 m/s" in errs[0].reason
+    assert _paths({**fast, "motions": {"right": {**fast["motions"]["right"], "rate_rad_s": 2.0}}}) == []
+
+
+def test_circle_without_radius_in_a_body_frame_is_rejected_when_even_its_smallest_radius_is_too_fast():
+    # the axis 0.96 m from the pelvis origin: a palm (<= 0.76 m from it) is >= 0.2 m from the axis
+    c = _circle(centre_m=[0.0, -0.96, 0.0], axis=[1.0, 0.0, 0.0], rate_rad_s=8.0)
+    errs = validate_contract(c, SAFETY)
+    assert [e.path for e in errs] == ["motions.right.rate_rad_s"] and "at least 0.2 m" in errs[0].reason
+    assert _paths({**c, "motions": {"right": {**c["motions"]["right"], "rate_rad_s": 7.0}}}) == []
+    # an axis near the palm says nothing: the winch's circle at its rate is accepted
+    assert _paths(_circle(rate_rad_s=8.0)) == []
+
+
+def test_torque_band_beyond_what_the_wrist_motors_hold_is_rejected():
+    c = _band(None, 5.0)
+    c["specs"][0]["space"] = "rotational"
+    assert _paths(c, None) == []
+    c["specs"][0]["force_range"] = [-30.0, 27.0]
+    errs = validate_contract(c)  # always applied, with or without the safety table
+    assert [e.path for e in errs] == ["specs[0].force_range[0]", "specs[0].force_range[1]"]
+    assert "wrist" in errs[0].reason and "-30" in errs[0].reason
+
+
+def test_palm_torque_bound_is_what_the_model_s_wrist_motors_give():
+    from kpid.robot_model import RobotModel
+
+    rm = RobotModel.from_config(load_config())
+    wrist = [i for i, n in enumerate(rm.motor_joint_names) if n.startswith("right_wrist")]
+    lim = np.asarray(rm.torque_limit_motor)[wrist]
+    assert len(wrist) == 3
+    assert float(np.linalg.norm(lim)) <= L.PALM_TORQUE_MAX_NM <= 1.05 * float(np.linalg.norm(lim))
+
+
+def test_line_speed_limit_applies_to_the_min_jerk_peak():
+    # 1.0 m/s mean peaks at 1.875 m/s, above the 1.5 m/s limit; 0.8 m/s peaks at exactly 1.5
+    errs = validate_contract(_line(speed_m_s=1.0), SAFETY)
+    assert [e.path for e in errs] == ["motions.right.speed_m_s"] and "1.88 m/s" in errs[0].reason
+    assert _paths(_line(speed_m_s=0.8)) == []
+    off = _line(target_pos_m=None, offset_m=[0.3, 0.0, 0.0], speed_m_s=None, duration_s=0.3)  # 1 m/s mean
+    assert _paths(off) == ["motions.right.duration_s"]
+    assert _paths({**off, "motions": {"right": {**off["motions"]["right"], "duration_s": 0.4}}}) == []
+
+
+def test_send_checks_locally_with_the_default_safety_limits_without_a_config(monkeypatch, capsys):
+    import argparse
+
+    from kpid.commands import send
+    from kpid.errors import MissingFileError
+
+    def missing(path=None, **kw):
+        raise MissingFileError("/nowhere/sim.toml", "", "configuration file not found")
+
+    monkeypatch.setattr("kpid.config.load_config", missing)
+    safety, note = send.local_safety(None)
+    assert safety.max_palm_speed_m_s == 1.5 and "default [safety] limits" in note and "/nowhere/sim.toml" in note
+    monkeypatch.setattr("sys.stdin", type("S", (), {"buffer": __import__("io").BytesIO(encode(_line(speed_m_s=1.0)))})())
+    args = argparse.Namespace(file="-", json=False, no_local_check=False, config=None)
+    assert send.run(args) == 1  # rejected locally, never sent (no daemon is needed)
+    cap = capsys.readouterr()
+    assert "default [safety] limits" in cap.err
+    assert cap.out.startswith("rejected (checked locally with the default [safety] limits, not sent):")
+    assert "motions.right.speed_m_s" in cap.out

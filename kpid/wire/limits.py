@@ -85,3 +85,17 @@ TIME_MIN_S = 0.01
 SPEED_MIN_M_S = 1e-3
 """Slowest ``speed_m_s`` of a line or waypoint [m/s] (1 mm/s; 1e-300 crashed the compile, 1e-6
 asked for a 38 GiB table)."""
+PALM_REACH_M = 0.76
+"""Farthest a palm gets from the pelvis origin [m] (shoulder 0.31 m + arm 0.45 m): what the
+acceptance checks assume of a palm's start position when a motion depends on it (a circle with no
+``radius_m`` takes the palm's distance to its axis)."""
+CIRCLE_RADIUS_MIN_M = 1e-3
+"""Smallest circle radius [m] (the kernel's circle core refuses a start on the axis line below it)."""
+PALM_TORQUE_MAX_NM = 26.0
+"""|bound| of a rotational (torque) force range [N·m]. A pure moment m at the palm loads each arm
+joint with a_i·m (a_i its axis); the G1's wrist roll, pitch and yaw axes are orthogonal and their
+motors give 25, 5 and 5 N·m (``actuatorfrcrange`` in kpid/models/g1.xml), so no palm moment
+beyond √(25² + 5² + 5²) ≈ 26 N·m can be held. The safety table has no torque limit; this is it."""
+MIN_JERK_PEAK = 1.875
+"""Peak / mean speed of a minimum-jerk profile (a line's): the palm-speed limit applies to the
+peak, so a line's mean ``speed_m_s`` (or offset / ``duration_s``) may be at most limit / 1.875."""

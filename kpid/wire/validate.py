@@ -314,8 +314,9 @@ def _force_rules(s: Spec, p: str, out: Issues) -> None:
     lo, hi = (b if ok(b) else None for b in s.force_range)
     if s.space == "rotational":
         for j, b in enumerate((lo, hi)):
-            if b is not None and abs(b) > L.TORQUE_MAX_NM:
-                out.append((f"{p}.force_range[{j}]", f"a torque bound must be within ±{L.TORQUE_MAX_NM:g} N·m, got {b:g}"))
+            if b is not None and abs(b) > L.PALM_TORQUE_MAX_NM:
+                out.append((f"{p}.force_range[{j}]", (f"a torque bound must be within ±{L.PALM_TORQUE_MAX_NM:g} N·m "
+                                                      f"(the most the G1's wrist motors can hold at the palm), got {b:g}")))
     if isinstance(s.direction, _SUBSPACE):
         for j, b in enumerate((lo, hi)):
             if b is not None and b < 0:
@@ -425,13 +426,17 @@ def _reach(frame: Any, v: Any, path: str, out: Issues, what: str = "position") -
                           f"({2 * L.REACH_RADIUS_M:g} m)")))
 
 
-def _speed(v: Any, path: str, safety: Any, out: Issues, what: str = "speed_m_s") -> None:
+def _speed(v: Any, path: str, safety: Any, out: Issues, what: str = "speed_m_s", peak: float = 1.0) -> None:
+    """``v`` (a nominal speed) >= the slowest accepted, and, with ``safety``, its peak (``peak`` x
+    ``v``: 1.875 for a minimum-jerk line, whose ``speed_m_s`` is the mean) <= the palm-speed limit."""
     if not ok(v) or v is None:
         return
     if v < L.SPEED_MIN_M_S:
         out.append((path, f"{what} must be >= {L.SPEED_MIN_M_S:g} m/s, got {v:g} m/s"))
-    elif safety is not None and v > safety.max_palm_speed_m_s:
-        out.append((path, (f"{what} {v:.3g} m/s is above the safety palm-speed limit "
+    elif safety is not None and v * peak > safety.max_palm_speed_m_s:
+        how = f"{v:.3g} m/s" if peak == 1.0 else (
+            f"{v:.3g} m/s (the mean of a minimum-jerk profile) peaks at {peak:g} x that, {v * peak:.3g} m/s, which")
+        out.append((path, (f"{what} {how} is above the safety palm-speed limit "
                           f"{safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
 
 
@@ -447,17 +452,19 @@ def _physical_rules(m: Any, path: str, safety: Any, out: Issues) -> None:
     elif isinstance(m, LineMotion):
         _reach(frame, m.target_pos_m, paths.join(path, "target_pos_m"), out, "target")
         _reach("left_palm", m.offset_m, paths.join(path, "offset_m"), out, "offset")
-        _speed(m.speed_m_s, paths.join(path, "speed_m_s"), safety, out)
+        _speed(m.speed_m_s, paths.join(path, "speed_m_s"), safety, out, peak=L.MIN_JERK_PEAK)
         d = m.duration_s
         if ok(d) and d is not None:
             if d < L.TIME_MIN_S:
                 out.append((paths.join(path, "duration_s"), f"must be >= {L.TIME_MIN_S:g} s, got {d:g} s"))
             _motion_time(d, paths.join(path, "duration_s"), out, "duration_s")
             off = _norm3(m.offset_m) if ok(m.offset_m) and m.offset_m is not None else None
-            if off is not None and safety is not None and d > 0 and off / d > safety.max_palm_speed_m_s:
+            pk = L.MIN_JERK_PEAK
+            if off is not None and safety is not None and d > 0 and pk * off / d > safety.max_palm_speed_m_s:
                 out.append((paths.join(path, "duration_s"),
-                            (f"the offset's {off:.3g} m in {d:g} s is {off / d:.3g} m/s on average, above the safety "
-                            f"palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
+                            (f"the offset's {off:.3g} m in {d:g} s is {off / d:.3g} m/s on average and peaks at "
+                             f"{pk:g} x that, {pk * off / d:.3g} m/s (minimum jerk), above the safety "
+                             f"palm-speed limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
     elif isinstance(m, CircleMotion):
         c = _norm3(m.centre_m) if ok(m.centre_m) else None
         r = m.radius_m if ok(m.radius_m) else None
@@ -471,6 +478,8 @@ def _physical_rules(m: Any, path: str, safety: Any, out: Issues) -> None:
         elif ok(frame) and c is not None:
             _reach(frame, m.centre_m, paths.join(path, "centre_m"), out, "centre")
         rate = m.rate_rad_s if ok(m.rate_rad_s) else None
+        if r is None and m.radius_m is None:
+            r = _geometric_radius(m, frame, c, rate, path, safety, out)
         if rate is not None and r is not None and safety is not None and r * rate > safety.max_palm_speed_m_s:
             out.append((paths.join(path, "rate_rad_s"),
                         (f"radius {r:g} m at {rate:g} rad/s is {r * rate:.3g} m/s, above the safety palm-speed limit "
@@ -483,6 +492,51 @@ def _physical_rules(m: Any, path: str, safety: Any, out: Issues) -> None:
                         f"longest accepted motion ({L.MOTION_DURATION_MAX_S:g} s)")))
     elif isinstance(m, WaypointsMotion) and isinstance(m.waypoints, list):
         _waypoint_limits(m, paths.join(path, "waypoints"), frame, safety, out)
+
+
+def _axis_distance(m: CircleMotion) -> float | None:
+    """Distance [m] of the frame's origin from the circle's axis line (None when unreadable)."""
+    if not (ok(m.centre_m) and ok(m.axis) and finite_numbers(m.centre_m, 3) and finite_numbers(m.axis, 3)):
+        return None
+    n = _norm3(m.axis)
+    if not n:
+        return None
+    a = [x / n for x in m.axis]
+    along = math.fsum(ci * ai for ci, ai in zip(m.centre_m, a))
+    return math.sqrt(max(0.0, math.fsum(ci * ci for ci in m.centre_m) - along * along))
+
+
+def _geometric_radius(m: CircleMotion, frame: Any, c: float | None, rate: float | None, path: str,
+                      safety: Any, out: Issues) -> float | None:
+    """A circle with no ``radius_m`` takes the palm's start distance to its axis. In a palm frame
+    the palm starts at the origin, so that radius is known here: it must be >= the smallest circle
+    and <= the largest radius, and returned (for the speed check). In a body frame only bounds are
+    known: the palm is within PALM_REACH_M of the origin, so the radius is at least the axis's
+    distance from the origin minus that; a rate at which even that radius is too fast is rejected.
+    """
+    d = _axis_distance(m)
+    if d is None or not ok(frame):
+        return None
+    where = paths.join(path, "centre_m")
+    if frame not in _BODY_FRAMES:
+        if d < L.CIRCLE_RADIUS_MIN_M:
+            out.append((where, (f"with no radius_m the radius is the palm's distance to the axis, here {d:.3g} m "
+                                f"(the axis passes through the palm, at the origin of the {frame} frame); it must be "
+                                f">= {L.CIRCLE_RADIUS_MIN_M:g} m: move the centre off the palm or give radius_m")))
+            return None
+        if d > L.RADIUS_MAX_M:
+            out.append((where, (f"with no radius_m the radius is the palm's distance to the axis, here {d:.3g} m, "
+                                f"more than the largest radius {L.RADIUS_MAX_M:g} m")))
+            return None
+        return d
+    r_min = d - L.PALM_REACH_M
+    if rate is not None and safety is not None and r_min > 0 and r_min * rate > safety.max_palm_speed_m_s:
+        out.append((paths.join(path, "rate_rad_s"),
+                    (f"with no radius_m the radius is the palm's distance to the axis, at least {r_min:.3g} m here "
+                     f"(the axis is {d:.3g} m from the {frame} origin, a palm at most {L.PALM_REACH_M:g} m); "
+                     f"at {rate:g} rad/s that is at least {r_min * rate:.3g} m/s, above the safety palm-speed "
+                     f"limit {safety.max_palm_speed_m_s:g} m/s ([safety] max_palm_speed_m_s)")))
+    return None
 
 
 def _waypoint_limits(m: WaypointsMotion, path: str, frame: Any, safety: Any, out: Issues) -> None:
