@@ -30,8 +30,15 @@ from kpid.daemon.leftovers import zenoh_files_held
 from kpid.daemon.logrec import push_json
 from kpid.daemon.proc import Child
 from kpid.daemon.views import RateMeter, interaction_state, status, versions
+from kpid.wire.limits import STALENESS_MAX_S
 
 MODE_REPLY_TIMEOUT_S = 60.0
+#: For this long after a streamed target was written to its hand's slot, an older one (lower seq or
+#: earlier t_ns) is dropped here: the loop reads the slot every tick, so by then it has taken the
+#: newer one and the stream core judges what follows itself. Bounded, so a target the core drops
+#: (future-dated, stale) cannot block the stream for longer.
+REORDER_GUARD_NS = 100_000_000
+STALENESS_MAX_NS = int(STALENESS_MAX_S * 1e9)
 _KEEP_CONTRACTS = 8
 
 
@@ -98,6 +105,12 @@ class GatewayChild(Child):
         self.contract_seq = self._last_contract_seq()
         self.ref_count = {"left": 0, "right": 0}
         self.refs_dropped = 0
+        # per hand: (contract_seq, seq, t_ns, arrival_ns) of the newest target written to its slot,
+        # and the targets dropped here for being older: the slot keeps one target, so an older one
+        # put right after a newer one would replace it before the loop reads it, and the stream
+        # core, which sees only what the slot holds, would take it (issue 15 §3, tools/attack.py)
+        self.ref_newest: dict[str, tuple[int, int, int, int]] = {}
+        self.refs_reordered = {"left": 0, "right": 0}
         self.state_seq = 0
         self.started_ns = int(sh.beat_row("supervisor")[L.BEAT_STARTED_NS]) or time.monotonic_ns()
         self.rates = RateMeter()
@@ -313,6 +326,15 @@ class GatewayChild(Child):
             self.refs_dropped += 1
             return
         with self.lock:
+            last = self.ref_newest.get(hand)
+            if last is not None and last[0] == self.contract_seq and now - last[3] < REORDER_GUARD_NS and (
+                    r.seq <= last[1] or (r.t_ns > 0 and last[2] > 0 and r.t_ns < last[2])):
+                self.refs_reordered[hand] += 1  # counted with the stream core's out_of_order
+                return
+            # a target the stream core will drop as future-dated or long stale is not the newest
+            if r.t_ns <= 0 or -REORDER_GUARD_NS < now - r.t_ns < STALENESS_MAX_NS and \
+                    r.t_ns - now <= self.cfg.motion.stream_future_s * 1e9:
+                self.ref_newest[hand] = (self.contract_seq, r.seq, r.t_ns, now)
             slot = self.sh.ref[hand]
             rec = slot.begin()
             self.ref_count[hand] += 1
@@ -345,8 +367,18 @@ class GatewayChild(Child):
             rec = self._status_lowstate = L.LOWSTATE.record()
         temps = rec["temperature_c"] if sh.lowstate.slot.read_record(rec) > 0 else None
         st = status(self.cfg, sh, self.mode(), cid, self.rates, self.started_ns, self.spec.model_label, log_file, self.vers,
-                    binfo, temps, streams=imp.get("streams"), references_invalid=self.refs_dropped)
+                    binfo, temps, streams=self._stream_counts(imp.get("streams")), references_invalid=self.refs_dropped)
         q.reply(self.keys.status, encode(st))
+
+    def _stream_counts(self, streams) -> dict:
+        """The impedance process's streamed-target counts, with the targets this process dropped
+        as older than the newest one it wrote added to ``out_of_order``."""
+        out = {h: dict(c) for h, c in (streams or {}).items() if isinstance(c, dict)}
+        for h, n in self.refs_reordered.items():
+            if n:
+                c = out.setdefault(h, {})
+                c["out_of_order"] = int(c.get("out_of_order", 0)) + n
+        return out
 
     def _q_mode(self, q) -> None:
         from kpid.errors import ValidationError
