@@ -175,8 +175,11 @@ class Target:
             return None
         return None
 
-    def put(self, key: str, payload: bytes) -> None:
-        self.session.put(f"{self.prefix}/{key}", payload)
+    def put(self, key: str, payload: bytes, block: bool = True) -> None:
+        """A put; ``block``: wait for the transport rather than drop it when congested (Zenoh's
+        default for a put is to drop), so that what the daemon does with every put is measured."""
+        cc = self.zenoh.CongestionControl.BLOCK if block else self.zenoh.CongestionControl.DROP
+        self.session.put(f"{self.prefix}/{key}", payload, congestion_control=cc)
 
     def status(self, timeout: float = 10.0) -> dict | None:
         return self.get("status", timeout=timeout)
@@ -865,18 +868,28 @@ def _faults_since(t: Target, k: int) -> list[dict]:
 def kill_case(t: Target, sig: int, role: str, stop_s: float = 1.0) -> dict:
     """One signal to one process and its outcome against the expected one."""
     name = f"{'SIGKILL' if sig == signal.SIGKILL else f'SIGSTOP {stop_s:g} s'} {role}"
-    t.ensure_hold()
-    pid = t.child_pid(role)
+    pid = None
+    for _ in range(5):  # a process restarted meanwhile (a reset after a fault of the VM's timing): look again
+        t.ensure_hold()
+        pid = t.child_pid(role)
+        if pid is None:
+            time.sleep(0.5)
+            continue
+        with t.lock:
+            k = len(t.events)
+        try:
+            os.kill(pid, sig)
+            break
+        except ProcessLookupError:
+            pid = None
     if pid is None:
         return {"case": name, "ok": False, "outcome": "no such process", "expected": "-"}
-    with t.lock:
-        k = len(t.events)
-    os.kill(pid, sig)
     if sig == signal.SIGSTOP:
         try:
             time.sleep(stop_s)
         finally:
-            os.kill(pid, signal.SIGCONT)
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGCONT)
     # a paused process on the simulated robot: the simulator waits for the kernel's loops (the
     # physics holds, kpid.daemon.simclock), so it is a slow one until [sim] hung_s (3 s) of wall clock
     arm = role in ARM_LOOPS and (sig == signal.SIGKILL or stop_s > HUNG_S)
