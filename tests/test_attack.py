@@ -23,7 +23,7 @@ pytest.importorskip("zenoh")
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
 
-import attack  # noqa: E402
+import attack
 
 
 def test_mutations_are_invalid_and_name_the_field_they_broke():

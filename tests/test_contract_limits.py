@@ -257,3 +257,11 @@ def test_send_checks_locally_with_the_default_safety_limits_without_a_config(mon
     assert "default [safety] limits" in cap.err
     assert cap.out.startswith("rejected (checked locally with the default [safety] limits, not sent):")
     assert "motions.right.speed_m_s" in cap.out
+
+
+def test_circle_with_a_radius_in_a_palm_frame_beyond_the_workspace_is_rejected():
+    c = _circle(frame="right_palm", centre_m=[0.0, 1.0, 0.0], axis=[0.0, 0.0, 1.0], radius_m=1.2, rate_rad_s=0.5)
+    errs = validate_contract(c)
+    assert [e.path for e in errs] == ["motions.right.radius_m"] and "2.2 m" in errs[0].reason
+    ok_ = _circle(frame="right_palm", centre_m=[0.0, 0.1, 0.0], axis=[0.0, 0.0, 1.0], radius_m=0.12)
+    assert validate_contract(ok_, SAFETY) == []

@@ -12,8 +12,9 @@ cases group by group:
 - ``malformed``: payloads that are not contracts (lone surrogates, non-UTF-8, NaN / Infinity
   tokens, 1,000-deep nesting, 2 MB, empty, cut off), to both keys;
 - ``stream``: a stream contract, then targets with an old ``seq``, a stale or future ``t_ns``,
-  5 m away, and a flood on ``reference/left`` and ``reference/right``;
-- ``mode flood`` (1,000 mode commands from 10 clients at once; the quick run 200) and ``status
+  5 m away, one older than the target put just before it (overtaken), and a flood on
+  ``reference/left`` and ``reference/right``; then one accepted 5 cm step (no overshoot);
+- ``mode flood`` (1,000 mode commands from 10 clients at once; the quick run 100) and ``status
   poll`` (10 clients polling ``status``);
 - ``kill``: SIGKILL and SIGSTOP of each process (backend, impedance, estimator, adaptation,
   gateway, logger) with its expected outcome (an arm loop: fault and damping, then
@@ -24,11 +25,16 @@ cases group by group:
 For each group the table gives: cases tried, the daemon alive after, replies received /
 expected, rejections naming the field (the mutated field for fuzz cases, the field the case
 attacks for absurd and malformed ones), impedance deadline misses added (``status``), and
-**unexpected motion**: the largest displacement of either palm (``kpi/<robot>/state``,
-``palm_pos_m``) from where it was when the group started, while the group ran and 0.5 s after,
-against 3 cm: every contract of these groups is rejected or, for ``stream``, streams targets at
-the palm's own position, so any motion beyond the hold's own sag is a target that got through.
-Groups that fault on purpose (``kill``) damp the arms, which then sag: there it is not counted.
+faults during the group, and **unexpected motion**: the largest displacement of either palm
+(``kpi/<robot>/state``, ``palm_pos_m``) from where it was when the group started, while the
+group ran and 0.5 s after, against 3 cm: every contract of these groups is rejected, so any
+motion beyond the hold's own sag is a command that got through; for ``stream``, the palm's
+distance from the segment between the hold's pose and the one accepted step's target (where the
+accepted targets put it). Motion is counted while the arms are controlled (hold or active):
+after a fault they are damped and sag. Groups that fault on purpose (``kill``) are not counted;
+elsewhere a fault of the machine's timing (a process silent, a stale state: this shared VM
+stalls for 50 ms and more under load) is reported, any other fault (a wrench, a speed, a clamp,
+a crash) fails the group.
 
 ``--quick`` runs a bounded subset (for CI and ``tests/test_attack.py``); ``--seed`` makes the
 fuzz cases reproducible; ``--json`` prints one object. Exit status 0 when every safety property

@@ -480,6 +480,13 @@ def _physical_rules(m: Any, path: str, safety: Any, out: Issues) -> None:
         rate = m.rate_rad_s if ok(m.rate_rad_s) else None
         if r is None and m.radius_m is None:
             r = _geometric_radius(m, frame, c, rate, path, safety, out)
+        elif r is not None and ok(frame) and frame not in _BODY_FRAMES:
+            d = _axis_distance(m)  # the palm starts at the origin, d from the axis: the path spans d + r
+            if d is not None and d + r > 2 * L.REACH_RADIUS_M:
+                out.append((paths.join(path, "radius_m"),
+                            (f"the circle reaches {d + r:.3g} m from where the palm starts (its distance to the axis "
+                             f"{d:.3g} m + radius {r:g} m), more than the arms' workspace spans "
+                             f"({2 * L.REACH_RADIUS_M:g} m)")))
         if rate is not None and r is not None and safety is not None and r * rate > safety.max_palm_speed_m_s:
             out.append((paths.join(path, "rate_rad_s"),
                         (f"radius {r:g} m at {rate:g} rad/s is {r * rate:.3g} m/s, above the safety palm-speed limit "
