@@ -950,15 +950,23 @@ def kill_supervisor(t: Target) -> dict:
 
     t0 = time.monotonic()
     os.kill(t.proc.pid, signal.SIGKILL)
-    gone = _wait(lambda: not any(p and alive(p) for p in pids.values()), 10.0, 0.005)
-    dt = time.monotonic() - t0
+    gone_at: dict[str, float] = {}
+    t_end = t0 + 10.0
+    while len(gone_at) < len(pids) and time.monotonic() < t_end:
+        for role, p in pids.items():
+            if role not in gone_at and not (p and alive(p)):
+                gone_at[role] = time.monotonic() - t0
+        time.sleep(0.002)
     t.proc.wait(10)
     token = _wait(lambda: not t.alive(), 10.0, 0.2)
-    ok = bool(gone) and bool(token)
-    left = [r for r, p in pids.items() if p and alive(p)]
+    left = [r for r in pids if r not in gone_at]
+    ok = not left and bool(token)
+    loops = max((gone_at[r] for r in ARM_LOOPS if r in gone_at), default=float("nan"))
+    rest = ", ".join(f"{r} {1e3 * gone_at[r]:.0f} ms" for r in NONLOOP if r in gone_at)
     return {"case": "SIGKILL supervisor", "ok": ok, "expected": "every child exits, liveliness token gone",
-            "outcome": (f"every child gone {1e3 * dt:.0f} ms after the kill" if gone else f"still running: {left}")
-            + ("; token gone" if token else "; token still declared")}
+            "exit_ms": {r: round(1e3 * v, 1) for r, v in gone_at.items()},
+            "outcome": (f"the four arm processes gone within {1e3 * loops:.0f} ms of the kill, {rest}" if not left
+                        else f"still running after 10 s: {left}") + ("; token gone" if token else "; token still declared")}
 
 
 def group_kill(t: Target, quick: bool) -> dict:
