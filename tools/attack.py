@@ -532,9 +532,14 @@ def group_fuzz_submit(t: Target, rng: random.Random, n: int) -> dict:
     return _finish(t, r, m0, watch)
 
 
+def _from_put(e: dict) -> bool:
+    """An event about a contract that was put (a submit's rejection publishes one too)."""
+    return (e.get("detail") or {}).get("source") == "put"
+
+
 def _rejected_events(t: Target, since: int) -> list[dict]:
     with t.lock:
-        return [e for e in t.events[since:] if e.get("kind") == "rejected"]
+        return [e for e in t.events[since:] if e.get("kind") == "rejected" and _from_put(e)]
 
 
 def group_fuzz_put(t: Target, rng: random.Random, n: int) -> dict:
@@ -557,7 +562,7 @@ def group_fuzz_put(t: Target, rng: random.Random, n: int) -> dict:
         time.sleep(0.1)
     evs = _rejected_events(t, n0)
     with t.lock:
-        acc = [e for e in t.events[n0:] if e.get("kind") == "accepted"]
+        acc = [e for e in t.events[n0:] if e.get("kind") == "accepted" and _from_put(e)]
     r["replies"] = min(len(evs), n)
     for e in evs:
         errs = e.get("errors") or []
@@ -617,7 +622,7 @@ def group_malformed(t: Target) -> dict:
         ev = None
         while ev is None and time.monotonic() < t_end:
             with t.lock:
-                ev = next((e for e in t.events[k:] if e.get("kind") in ("rejected", "accepted")), None)
+                ev = next((e for e in t.events[k:] if e.get("kind") in ("rejected", "accepted") and _from_put(e)), None)
             time.sleep(0.01)
         if ev is None:
             r["notes"].append(f"put {name}: no rejected event")
