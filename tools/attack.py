@@ -496,7 +496,20 @@ def _finish(t: Target, r: dict, m0: int | None, watch: Motion | None) -> dict:
     return r
 
 
+def quiet(t: Target, quiet_s: float = 2.0, timeout: float = 120.0) -> None:
+    """Wait until no event has arrived for ``quiet_s`` (the verdicts of an earlier group are in)."""
+    t_end = time.monotonic() + timeout
+    n, t_last = -1, time.monotonic()
+    while time.monotonic() < t_end and time.monotonic() - t_last < quiet_s:
+        with t.lock:
+            m = len([e for e in t.events if e.get("kind") != "mode_changed"])
+        if m != n:
+            n, t_last = m, time.monotonic()
+        time.sleep(0.05)
+
+
 def _start(t: Target, r: dict) -> tuple[int | None, Motion]:
+    quiet(t)
     t.ensure_hold()
     time.sleep(0.3)
     with t.lock:
@@ -557,8 +570,13 @@ def group_fuzz_put(t: Target, rng: random.Random, n: int) -> dict:
         sent[f"put{i}"] = field
         t.put("contract", json.dumps(doc).encode())
         time.sleep(0.002)
-    t_end = time.monotonic() + 20.0
-    while len(_rejected_events(t, n0)) < n and time.monotonic() < t_end:
+    # the verdicts come as fast as the gateway validates (tens of ms each on a loaded VM): wait
+    # while they still arrive, until 15 s pass without one
+    seen, t_last = -1, time.monotonic()
+    while len(_rejected_events(t, n0)) < n and time.monotonic() - t_last < 15.0:
+        got = len(_rejected_events(t, n0))
+        if got != seen:
+            seen, t_last = got, time.monotonic()
         time.sleep(0.1)
     evs = _rejected_events(t, n0)
     with t.lock:
@@ -612,13 +630,14 @@ def group_malformed(t: Target) -> dict:
                 r["named"] += 1
             else:
                 r["notes"].append(f"submit {name}: not naming {field}: {rep.get('errors')}")
+    quiet(t)  # the submits' rejected events are in
     with t.lock:
         n0 = len(t.events)
     for name, (data, field) in cases.items():
         with t.lock:
             k = len(t.events)
         t.put("contract", data)
-        t_end = time.monotonic() + 5.0
+        t_end = time.monotonic() + 30.0
         ev = None
         while ev is None and time.monotonic() < t_end:
             with t.lock:
