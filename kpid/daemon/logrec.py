@@ -136,61 +136,76 @@ _DECODE = {
 }
 
 
-# -- straight to CDR (the log's binary channels, kpid.log.binary_channels): no dict on the way -----
-def _lowstate_cdr(r: Record, tail: bytes) -> bytes:
-    c = BC.LOWSTATE
-    f = c.empty()
-    for n in _LOWSTATE_SAME:
-        f[n] = r[n] if r[n].size > 1 else r[n][0]
-    f["motor_mode"] = r["motor_mode"]
-    f["motor_fault"] = r["motor_fault"] != 0
-    f["temperature_cc"] = _centi(r["temperature_c"])
-    f["casing_temperature_cc"] = _centi(r["casing_temperature_c"])
-    f["present"] = _LOWSTATE_PRESENT
-    return c.pack(f)
+# -- straight to CDR (the log's binary channels, kpid.log.binary_channels): no Record, no dict ----
+class _Direct:
+    """One ring layout -> one CDR type: per CDR field (in wire order) where its values come from in
+    the ring record (a float64 or int64 field of ``layout``) and how they convert; the message is
+    one ``struct`` pack of the concatenated values (``CdrType.pack_values``)."""
+
+    def __init__(self, layout: Layout, codec, plan: dict[str, tuple[str, str]], strings=None):
+        self.layout, self.codec, self.strings = layout, codec, strings
+        self.steps = []
+        for fld in codec.cdr.fields:
+            if fld.name == "present":
+                self.steps.append(("const", codec.mask_all, None))
+                continue
+            src, how = plan[fld.name]
+            self.steps.append((how, layout.sl[src], layout.kind[src]))
+
+    def __call__(self, payload: bytes, tail: bytes) -> bytes:
+        n = self.layout.nwords
+        f = np.frombuffer(payload, dtype=np.float64, count=n)
+        i = f.view(np.int64)
+        vals: list = []
+        for how, sl, kind in self.steps:
+            if how == "const":
+                vals.append(sl)
+                continue
+            a = (f if kind == "f" else i)[sl]
+            if how == "num":  # floats, or ints from an int field
+                vals.extend(a.tolist())
+            elif how == "int":  # an int stored in a float field (modes)
+                vals.extend(a.astype(np.int64).tolist())
+            elif how == "bool":
+                vals.extend((a != 0).tolist())
+            elif how == "scalar_bool":
+                vals.append(bool(a[0] != 0))
+            else:  # "centi": temperatures [°C] -> int16 centi-degrees, NaN unknown
+                vals.extend(np.where(np.isnan(a), BC.UNKNOWN_CC, np.clip(np.rint(a * 100), -32767, 32767))
+                            .astype(np.int64).tolist())
+        return self.codec.cdr.pack_values(vals, self.strings(i, tail) if self.strings else None)
 
 
-def _lowcmd_cdr(r: Record, tail: bytes) -> bytes:
-    c = BC.LOWCMD
-    f = c.empty()
-    for n in ("q", "dq", "tau", "kp", "kd", "tau_requested"):
-        f[n] = r[n]
-    f["mode"] = r["mode"]
-    f["clamped"] = r["clamped"] != 0
-    f["seq"], f["mode_machine"], f["damping"] = r.get_int("seq"), r.get_int("mode_machine"), r.get_int("damping") != 0
-    f["present"] = _LOWCMD_PRESENT
-    return c.pack(f, {"daemon_mode": _mode_name(r.get_int("daemon_mode"))})
+def _same(*names: str) -> dict[str, tuple[str, str]]:
+    return {n: (n, "num") for n in names}
 
 
-def _reference_cdr(r: Record, tail: bytes) -> bytes:
-    c = BC.REFERENCE
-    f = c.empty()
-    for dst, src in _REF_FIELDS:
-        f[dst] = r[src] if r[src].size > 1 else r[src][0]
-    f["present"] = _REF_PRESENT
-    m = r.get_int("motion")
-    return c.pack(f, {"hand": HANDS[r.get_int("hand")], "motion": MOTIONS[m] if 0 <= m < len(MOTIONS) else "",
-                      "contract_id": tail.decode("utf-8", "replace")})
+def _ref_strings(i, tail: bytes) -> dict[str, str]:
+    sl = REF_LOG.sl
+    m = int(i[sl["motion"]][0])
+    return {"hand": HANDS[int(i[sl["hand"]][0])], "motion": MOTIONS[m] if 0 <= m < len(MOTIONS) else "",
+            "contract_id": tail.decode("utf-8", "replace")}
 
 
-def _centi(t: np.ndarray) -> np.ndarray:
-    """Temperatures [°C] as the CDR field's int16 centi-degrees (NaN: unknown)."""
-    c = np.round(np.nan_to_num(t, nan=0.0) * 100).clip(-32767, 32767).astype(np.int16)
-    c[np.isnan(t)] = BC.UNKNOWN_CC
-    return c
+def _cmd_strings(i, tail: bytes) -> dict[str, str]:
+    return {"daemon_mode": _mode_name(int(i[LOWCMD_LOG.sl["daemon_mode"]][0]))}
 
 
-_LOWSTATE_SAME = ("t_ns", "q", "dq", "ddq", "tau_est", "imu_quat_wxyz", "imu_gyro_rad_s", "imu_accel_m_s2", "tick",
-                  "mode_machine", "motor_status_bits")
-#: the keys the daemon's records hold (what _lowstate etc. return): their present bits
-_LOWSTATE_PRESENT = BC.CODECS["/lowstate"].mask_all
-_LOWCMD_PRESENT = BC.CODECS["/lowcmd"].mask_all
-_REF_FIELDS = (("pos_m", "pos"), ("quat_wxyz", "quat"), ("twist", "twist"), ("phase", "phase"), ("rho", "rho"),
-               ("nominal_pos_m", "nominal_pos"), ("nominal_quat_wxyz", "nominal_quat"), ("palm_pos_m", "palm_pos"),
-               ("lead_m", "lead"), ("gate", "gate"))
-_REF_PRESENT = BC.CODECS["/reference/left"].mask_all
-_CDR = {"/lowstate": _lowstate_cdr, "/lowcmd": _lowcmd_cdr, "/reference/left": _reference_cdr,
-        "/reference/right": _reference_cdr}
+_CDR = {
+    "/lowstate": _Direct(L.LOWSTATE, BC.CODECS["/lowstate"], {
+        **_same("t_ns", "q", "dq", "ddq", "tau_est", "imu_quat_wxyz", "imu_gyro_rad_s", "imu_accel_m_s2", "tick",
+                "mode_machine", "motor_status_bits"),
+        "temperature_cc": ("temperature_c", "centi"), "casing_temperature_cc": ("casing_temperature_c", "centi"),
+        "motor_mode": ("motor_mode", "int"), "motor_fault": ("motor_fault", "bool")}),
+    "/lowcmd": _Direct(LOWCMD_LOG, BC.CODECS["/lowcmd"], {
+        **_same("seq", "q", "dq", "tau", "kp", "kd", "tau_requested", "mode_machine"),
+        "mode": ("mode", "int"), "clamped": ("clamped", "bool"), "damping": ("damping", "scalar_bool")},
+        _cmd_strings),
+}
+_CDR["/reference/left"] = _CDR["/reference/right"] = _Direct(REF_LOG, BC.CODECS["/reference/left"], {
+    "pos_m": ("pos", "num"), "quat_wxyz": ("quat", "num"), "twist": ("twist", "num"), "phase": ("phase", "num"),
+    "rho": ("rho", "num"), "nominal_pos_m": ("nominal_pos", "num"), "nominal_quat_wxyz": ("nominal_quat", "num"),
+    "palm_pos_m": ("palm_pos", "num"), "lead_m": ("lead", "num"), "gate": ("gate", "num")}, _ref_strings)
 
 
 def decode(topic_id: int, flags: int, payload: bytes, binary: frozenset[str] | set[str] = frozenset()) -> tuple[str, dict | bytes]:
@@ -203,9 +218,9 @@ def decode(topic_id: int, flags: int, payload: bytes, binary: frozenset[str] | s
     lay = BIN_LAYOUT[topic]
     if len(payload) < lay.nbytes:
         raise ValueError(f"{topic}: binary record of {len(payload)} bytes, expected {lay.nbytes}")
-    rec, tail = _rec(lay, payload)
     if topic in binary:
-        return topic, _CDR[topic](rec, tail)
+        return topic, _CDR[topic](payload, payload[lay.nbytes:])
+    rec, tail = _rec(lay, payload)
     return topic, _DECODE[topic](rec, tail)
 
 
