@@ -23,11 +23,22 @@ FAST_LINE = {"id": "too-fast", "specs": [],
              "motions": {"right": {"type": "line", "offset_m": [0.25, 0.0, 0.0], "duration_s": 0.2, "frame": "pelvis"}}}
 #: The palm-speed limit of the fault tests [m/s]: below what FAST_LINE reaches, far above a hold's.
 LOW_PALM_LIMIT = 0.25
-#: The line of the low-limit fault tests: its average speed (0.25 m/s) is within LOW_PALM_LIMIT, so
-#: acceptance (issue 15 §2: a nominal speed above [safety] max_palm_speed_m_s is rejected) lets it
-#: through, but its minimum-jerk peak (1.875x, 0.47 m/s) is not: the palm-speed fault still fires.
+#: The line of the low-limit fault tests: an offset line's speed is checked at acceptance against
+#: [safety] max_palm_speed_m_s on its minimum-jerk peak (issue 15 §2), so 0.25 m in 1 s (peak
+#: 0.47 m/s) is rejected under LOW_PALM_LIMIT...
 LIMIT_LINE = {"id": "too-fast", "specs": [],
               "motions": {"right": {"type": "line", "offset_m": [0.25, 0.0, 0.0], "duration_s": 1.0, "frame": "pelvis"}}}
+
+
+def target_line(cfg, duration_s: float) -> dict:
+    """...while the same 0.25 m to an absolute target is not (acceptance does not know where the
+    hand starts): the palm-speed fault at run time, the rule these tests compare, still fires.
+    The target is 0.25 m ahead (+x, pelvis frame) of where the right palm starts in ``kpid try``."""
+    slow = {"id": "probe", "specs": [],
+            "motions": {"right": {"type": "line", "offset_m": [0.01, 0.0, 0.0], "duration_s": 1.0, "frame": "pelvis"}}}
+    p = try_contract(cfg, json.dumps(slow).encode()).start_palm_pos_m["right"]
+    return {"id": "too-fast", "specs": [], "motions": {"right": {
+        "type": "line", "target_pos_m": [p[0] + 0.25, p[1], p[2]], "duration_s": duration_s, "frame": "pelvis"}}}
 
 
 def config_with_palm_limit(d: Path, limit: float) -> Path:
@@ -102,9 +113,11 @@ def test_a_line_too_fast_for_the_palm_limit_faults_in_try_exactly_as_in_the_daem
 
     cfg_path = config_with_palm_limit(tmp_path, LOW_PALM_LIMIT)
     cfg = load_config(cfg_path)
-    rejected = try_contract(cfg, json.dumps(FAST_LINE).encode())  # 1.25 m/s nominal: rejected at once
-    assert not rejected.accepted and rejected.errors[0]["path"] == "motions.right.duration_s", rejected.to_dict()
-    rep = try_contract(cfg, json.dumps(LIMIT_LINE).encode())
+    for line in (FAST_LINE, LIMIT_LINE):  # nominal peaks 2.3 and 0.47 m/s: rejected at once
+        rejected = try_contract(cfg, json.dumps(line).encode())
+        assert not rejected.accepted and rejected.errors[0]["path"] == "motions.right.duration_s", rejected.to_dict()
+    fast = target_line(cfg, 1.0)
+    rep = try_contract(cfg, json.dumps(fast).encode())
     assert rep.applied and rep.outcome == "fault", rep.to_dict()
     (f,) = rep.faults
     assert f["code"] == "palm speed limit" and f["reason"].startswith("right palm speed")
@@ -117,7 +130,7 @@ def test_a_line_too_fast_for_the_palm_limit_faults_in_try_exactly_as_in_the_daem
         rig.tick(20)
         assert rig.imp.mode == "hold"
         rig.events()
-        _contract(rig, LIMIT_LINE, 1)
+        _contract(rig, fast, 1)
         for _ in range(500):
             rig.tick(1)
             if rig.imp.mode == "fault":
@@ -133,8 +146,9 @@ def test_a_line_too_fast_for_the_palm_limit_faults_in_try_exactly_as_in_the_daem
 
 def test_under_the_shipped_limits_the_same_line_is_slowed_by_the_lead_bound_not_faulted():
     """The shipped limit (1.5 m/s): the lead bound keeps the palm well below it, the line completes."""
-    rep = try_contract(load_config(), json.dumps(FAST_LINE).encode())
-    assert rep.outcome == "completed" and not rep.faults
+    cfg = load_config()
+    rep = try_contract(cfg, json.dumps(target_line(cfg, 0.2)).encode())  # FAST_LINE's 0.25 m in 0.2 s
+    assert rep.outcome == "completed" and not rep.faults, rep.to_dict()
     assert rep.peak_palm_speed_m_s["right"] < load_config().safety.max_palm_speed_m_s
     assert np.isfinite(rep.path_error_m["right"]["reference_max"])
 
