@@ -178,9 +178,10 @@ def test_the_end_of_duration_is_a_clean_stop(tmp_path):
 
 
 def test_sigterm_is_a_clean_stop_every_time(tmp_path):
-    """SIGTERM at a random moment after start-up, three daemons in a row: each exits 0 with no
-    FAULT printed and no fault event logged (a shutdown-ordering race would show in one of them)."""
-    for i in range(3):
+    """SIGTERM at a random moment after start-up, two daemons in a row (tools/attack.py and the other
+    stop tests add more): each exits 0 with no FAULT printed and no fault event logged (a
+    shutdown-ordering race would show in one of them)."""
+    for i in range(2):
         d = Daemon(tmp_path / str(i), f"t{os.getpid() % 100000}s{i}")
         try:
             d.connect()

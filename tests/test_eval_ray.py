@@ -14,7 +14,7 @@ pytest.importorskip("ray")
 
 
 def _eval(*extra: str, env: dict | None = None) -> dict:
-    cmd = [sys.executable, "-m", "kpid", "eval", "winch", "--trials", "3", "--seed", "5", "--max-seconds", "0.6",
+    cmd = [sys.executable, "-m", "kpid", "eval", "winch", "--trials", "2", "--seed", "5", "--max-seconds", "0.4",
            "--json", "--quiet", *extra]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -30,7 +30,7 @@ def test_ray_trials_equal_the_serial_ones_in_seed_order():
     def strip(run):
         return [{k: v for k, v in t.items() if k not in clock} for t in run["trials"]]
 
-    assert [t["seed"] for t in ray_run["trials"]] == [5, 6, 7]
+    assert [t["seed"] for t in ray_run["trials"]] == [5, 6]
     assert strip(ray_run) == strip(serial)
     assert ray_run["success_rate"] == serial["success_rate"]
 

@@ -995,8 +995,8 @@ def kill_supervisor(t: Target) -> dict:
 
 def group_kill(t: Target, quick: bool) -> dict:
     if quick:
-        plan = [(signal.SIGKILL, "estimator"), (signal.SIGKILL, "gateway"), (signal.SIGSTOP, "adaptation", 1.0),
-                (signal.SIGSTOP, "impedance", HUNG_S + 1.0)]
+        # (tests/test_daemon.py kills the estimator and hangs the simulator past hung_s on its own)
+        plan = [(signal.SIGKILL, "adaptation"), (signal.SIGKILL, "gateway"), (signal.SIGSTOP, "impedance", 1.0)]
     else:
         roles = (*ARM_LOOPS, *NONLOOP)
         plan = ([(signal.SIGKILL, r) for r in roles] + [(signal.SIGSTOP, r, 1.0) for r in roles]
