@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import sub
 
 import numpy as np
 
@@ -220,6 +221,7 @@ class ImpedanceStep:
         self._w = {h: _Work(self.out.pose_error[h]) for h in HANDS}
         self.out.limit_active = {h: np.zeros(N_ARM, dtype=bool) for h in HANDS}
         self._guard = None
+        self._guard_acted = {h: False for h in HANDS}  # limit_active may hold a True (act.any() without numpy)
         margin = float(params.limit_margin_rad)
         lo_all = getattr(rm, "q_lower_motor", None)
         hi_all = getattr(rm, "q_upper_motor", None)
@@ -344,10 +346,13 @@ class ImpedanceStep:
         lo, hi, lo_m, hi_m, push = self._guard[h]
         act = self.out.limit_active[h]
         ql = q.tolist()
-        if not any(qi < a or qi > b for qi, a, b in zip(ql, lo_m, hi_m)):
-            if act.any():
+        # every joint outside both margins (the common case, checked in C: map/min, no generator)
+        if min(map(sub, ql, lo_m)) >= 0.0 and min(map(sub, hi_m, ql)) >= 0.0:
+            if self._guard_acted[h]:
                 act.fill(False)
+                self._guard_acted[h] = False
             return
+        self._guard_acted[h] = True
         inv = self._inv_margin
         for i, qi in enumerate(ql):
             if qi < lo_m[i]:  # near the lower limit: "toward" is negative torque
