@@ -197,61 +197,10 @@ def loop(status: dict, name: str) -> dict:
 
 # ----------------------------------------------------------------------------- contract mutations
 
-ENUM_KEYS = {"kind", "type", "requirement", "hand", "frame", "space"}
-REQUIRED_KEYS = {"id", "motions", "hand", "direction", "requirement", "channels", "kind", "type"}
-
-
-def _nodes(obj, path=()):
-    yield path, obj
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield from _nodes(v, path + (k,))
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            yield from _nodes(v, path + (i,))
-
-
-def _at(doc, path):
-    for p in path:
-        doc = doc[p]
-    return doc
-
-
-def mutate(doc: dict, rng: random.Random) -> tuple[dict, str]:
-    """An invalid copy of a valid contract, by construction: a value of the wrong JSON type, an
-    unknown field, a required field removed, a number far out of range, or an unknown enum value."""
-    doc = copy.deepcopy(doc)
-    nodes = [(p, v) for p, v in _nodes(doc) if p]
-    how = rng.choice(["type", "unknown", "delete", "range", "enum"])
-    if how == "type":
-        p, v = rng.choice(nodes)
-        if isinstance(v, bool):
-            new = "yes"
-        elif isinstance(v, (int, float)):
-            new = rng.choice(["x", [1], {"a": 1}])
-        elif isinstance(v, str):
-            new = rng.choice([12345, [], {"a": 1}])
-        elif v is None:
-            new = rng.choice(["zz", {"q": 1}, [True]])
-        elif isinstance(v, list):
-            new = {"a": 1}
-        else:
-            new = [1, 2]
-        _at(doc, p[:-1])[p[-1]] = new
-    elif how == "unknown":
-        p, v = rng.choice([(p, v) for p, v in _nodes(doc) if isinstance(v, dict)])
-        v[f"bogus_{rng.randrange(1000)}"] = 1
-    elif how == "delete":
-        p = rng.choice([p for p, _ in nodes if p[-1] in REQUIRED_KEYS])
-        del _at(doc, p[:-1])[p[-1]]
-    elif how == "range":
-        p = rng.choice([p for p, v in nodes if isinstance(v, (int, float)) and not isinstance(v, bool)])
-        _at(doc, p[:-1])[p[-1]] = rng.choice([1e9, -1e9])
-    else:
-        p = rng.choice([p for p, v in nodes if isinstance(v, str)
-                        and (p[-1] in ENUM_KEYS or (len(p) > 1 and p[-2] == "channels"))])
-        _at(doc, p[:-1])[p[-1]] = "bogus"
-    return doc, f"{how} {'.'.join(map(str, p))}"
+# the attack suite's mutator (tools/attack.py): one invalid copy of a valid contract, its kind and
+# the wire path of the field it broke
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from attack import mutate
 
 
 # ----------------------------------------------------------------------------- tests
@@ -376,7 +325,8 @@ def test_an_unattainable_force_band_is_reported_once(daemon):
 
 def _mutation_burst(daemon, docs, rng, n: int, kinds: dict) -> None:
     for _ in range(n):
-        doc, how = mutate(rng.choice(docs), rng)
+        doc, kind, path = mutate(rng.choice(docs), rng)
+        how = f"{kind} {path}"
         r = daemon.get("contract/submit", json.dumps(doc).encode())
         assert r["accepted"] is False, how
         assert r["errors"] and all(e["reason"] for e in r["errors"]), (how, r)
