@@ -303,7 +303,10 @@ class GatewayChild(Child):
         self.contracts[seq] = got[2]
         return got[2]
 
-    def _serve(self, queryable, fn, nice: int | None = None) -> None:
+    def _serve(self, queryable, fn, nice: int | None = None, answered_later: bool = False) -> None:
+        """Receive queries and hand each to ``fn``; a query ``fn`` raises on gets the error as its
+        reply. ``answered_later``: ``fn`` keeps the query (the mode queue answers it), so it is
+        dropped here only after an error; otherwise always, once ``fn`` returns."""
         if nice is not None:
             lower_thread_priority(nice)
         while True:
@@ -311,18 +314,21 @@ class GatewayChild(Child):
                 q = queryable.recv()
             except Exception:  # noqa: BLE001 - undeclared at shutdown
                 return
+            failed = False
             try:
                 fn(q)
             except Exception as exc:  # noqa: BLE001 - a bad query must not kill the gateway
+                failed = True
                 try:
                     q.reply_err(json.dumps({"error": str(exc)}).encode())
                 except Exception:  # noqa: BLE001
                     pass
             finally:
-                try:
-                    q.drop()
-                except Exception:  # noqa: BLE001
-                    pass
+                if failed or not answered_later:
+                    try:
+                        q.drop()
+                    except Exception:  # noqa: BLE001
+                        pass
 
     def _event(self, kind: str, now: int, **kw) -> None:
         data = event_bytes(kind, now, **kw)
@@ -477,7 +483,10 @@ class GatewayChild(Child):
         self._status_snap = None  # (monotonic s, (mode, imp_info seq, references dropped), bytes)
         ws = [threading.Thread(target=self._serve, args=(qs["status"], self._q_status, REQUEST_NICE),
                                name=f"gw-status-{i}", daemon=True) for i in range(STATUS_WORKERS)]
-        ws.append(threading.Thread(target=self._serve_mode, args=(qs["mode"],), name="gw-mode", daemon=True))
+        # mode requests: a bad one answered at once, a good one queued (or refused when MODE_QUEUE_MAX
+        # wait already) and answered by the executing worker; never waits for the supervisor here
+        ws.append(threading.Thread(target=self._serve, args=(qs["mode"], self._q_mode, REQUEST_NICE, True),
+                                   name="gw-mode", daemon=True))
         self._mode_worker_thread = threading.Thread(target=self._mode_worker, name="gw-mode-exec", daemon=True)
         return [*ws, self._mode_worker_thread]
 
@@ -531,27 +540,6 @@ class GatewayChild(Child):
                 q.drop()
             except Exception:  # noqa: BLE001, S110
                 pass
-
-    def _serve_mode(self, queryable) -> None:
-        """Receive mode requests: a bad one is answered at once, a good one queued (or refused when
-        :data:`MODE_QUEUE_MAX` wait already); never waits for the supervisor."""
-        lower_thread_priority()
-        while True:
-            try:
-                q = queryable.recv()
-            except Exception:  # noqa: BLE001 - undeclared at shutdown
-                return
-            try:
-                self._q_mode(q)
-            except Exception as exc:  # noqa: BLE001 - a bad query must not kill the gateway
-                try:
-                    q.reply_err(json.dumps({"error": str(exc)}).encode())
-                except Exception:  # noqa: BLE001, S110
-                    pass
-                try:
-                    q.drop()
-                except Exception:  # noqa: BLE001, S110
-                    pass
 
     def _stream_counts(self, streams) -> dict:
         """The impedance process's streamed-target counts, with the targets this process dropped
