@@ -51,22 +51,20 @@ def test_cdr_layout_is_plain_little_endian_cdr_aligned_from_the_header():
     uint32 length (with the NUL), bytes, NUL, each length 4-aligned — checked by hand with struct."""
     t = CdrType("x/msg/T", [Field("a", "uint8"), Field("b", "float64"), Field("c", "float32", 3), Field("d", "bool")],
                 strings=("s", "u"))
-    assert t.dtype.fields["b"][1] == 8 and t.dtype.fields["c"][1] == 16 and t.fixed_size == 29
-    f = t.empty()
-    f["a"], f["b"], f["c"], f["d"] = 7, -2.5, [1.0, 2.0, 3.0], True
-    data = t.pack(f, {"s": "hé", "u": ""})
+    assert t.offsets["b"] == 8 and t.offsets["c"] == 16 and t.fixed_size == 29
+    data = t.pack_values([7, -2.5, 1.0, 2.0, 3.0, True], {"s": "hé", "u": ""})
     assert data[:4] == b"\x00\x01\x00\x00"
     body = data[4:]
     assert body[0] == 7 and struct.unpack_from("<d", body, 8)[0] == -2.5
     assert struct.unpack_from("<3f", body, 16) == (1.0, 2.0, 3.0) and body[28] == 1
     assert struct.unpack_from("<I", body, 32)[0] == 4 and body[36:40] == "hé".encode() + b"\x00"
     assert struct.unpack_from("<I", body, 40)[0] == 1 and body[44:45] == b"\x00" and len(body) == 45
-    fixed, strings = t.unpack(data)
-    assert float(fixed["b"]) == -2.5 and strings == {"s": "hé", "u": ""}
+    values, strings = t.unpack_values(data)
+    assert values[t.slices["b"][0]] == -2.5 and strings == {"s": "hé", "u": ""}
     with pytest.raises(CdrError):
-        t.unpack(data[:20])
+        t.unpack_values(data[:20])
     with pytest.raises(CdrError):
-        t.unpack(data[:-1])  # the last string's NUL is missing
+        t.unpack_values(data[:-1])  # the last string's NUL is missing
     assert "float32[3] c" in t.schema_text() and "string u" in t.schema_text()
 
 

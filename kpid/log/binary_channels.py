@@ -64,7 +64,7 @@ class DictCodec:
     record of Python lists (what the lockstep logs) costs a few microseconds either way."""
 
     def __init__(self, cdr: CdrType, keys: tuple[Key, ...]):
-        if "present" not in cdr.dtype.names or len(keys) > 32:
+        if "present" not in cdr.offsets or len(keys) > 32:
             raise ValueError(f"{cdr.name}: a DictCodec needs a 'present' field and at most 32 keys")
         self.cdr, self.keys = cdr, keys
         self.bits = {k.path: 1 << i for i, k in enumerate(keys)}

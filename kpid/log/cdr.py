@@ -8,8 +8,8 @@ counts its terminating NUL, the bytes, the NUL). That is the ROS 2 wire format, 
 channel with ``message_encoding="cdr"`` and a ``ros2msg`` schema (:meth:`CdrType.schema_text`)
 is read by Foxglove, the ``mcap`` CLI, ``@mcap/core`` and ``mcap-ros2-support`` without kpid.
 
-The fixed part is one numpy structured dtype with the CDR offsets (:attr:`CdrType.dtype`), so
-encoding a record is a handful of array assignments and one ``tobytes()`` — no per-number work.
+The fixed part is one ``struct`` format with the CDR padding written in (:attr:`CdrType.offsets`
+gives each field's offset), so encoding a record is one ``pack`` of its values in field order.
 
 Field types: ``float32``, ``float64``, ``int64``, ``uint32``, ``int32``, ``int16``, ``uint8``, ``bool``.
 """
@@ -20,17 +20,15 @@ import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 #: the encapsulation header of a little-endian plain CDR payload (what ROS 2 writes)
 HEADER = b"\x00\x01\x00\x00"
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 
-#: field type -> (numpy format, size and alignment in bytes, struct code)
-PRIMITIVES: dict[str, tuple[str, int, str]] = {
-    "float64": ("<f8", 8, "d"), "int64": ("<i8", 8, "q"), "float32": ("<f4", 4, "f"), "uint32": ("<u4", 4, "I"),
-    "int32": ("<i4", 4, "i"), "int16": ("<i2", 2, "h"), "uint8": ("u1", 1, "B"), "bool": ("u1", 1, "?"),
+#: field type -> (size and alignment in bytes, struct code)
+PRIMITIVES: dict[str, tuple[int, str]] = {
+    "float64": (8, "d"), "int64": (8, "q"), "float32": (4, "f"), "uint32": (4, "I"), "int32": (4, "i"),
+    "int16": (2, "h"), "uint8": (1, "B"), "bool": (1, "?"),
 }
 _U32 = struct.Struct("<I")
 
@@ -60,7 +58,9 @@ class CdrType:
         self.name, self.doc = name, doc
         self.fields = tuple(fields)
         self.strings = tuple(strings)
-        names, formats, offsets = [], [], []
+        names = []
+        #: field name -> its byte offset after the encapsulation header
+        self.offsets: dict[str, int] = {}
         off = 0
         sfmt = "<"
         #: field name -> (first index, count) in the flat value tuple of :meth:`pack_values`
@@ -71,15 +71,14 @@ class CdrType:
                 raise ValueError(f"{name}.{f.name}: unknown CDR field type {f.type!r} (known: {', '.join(PRIMITIVES)})")
             if f.count < 1:
                 raise ValueError(f"{name}.{f.name}: count must be >= 1, got {f.count}")
-            fmt, size, code = PRIMITIVES[f.type]
+            size, code = PRIMITIVES[f.type]
             pad = -off % size
             off += pad
             sfmt += "x" * pad + (f"{f.count}{code}" if f.count > 1 else code)
             self.slices[f.name] = (n_vals, f.count)
             n_vals += f.count
             names.append(f.name)
-            formats.append(fmt if f.count == 1 else (fmt, (f.count,)))
-            offsets.append(off)
+            self.offsets[f.name] = off
             off += size * f.count
         self.n_values = n_vals
         self._struct = struct.Struct(sfmt)
@@ -87,7 +86,6 @@ class CdrType:
         if dup:
             raise ValueError(f"{name}: duplicate field names {sorted(dup)}")
         self.fixed_size = off
-        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": off})
 
     # -- schema ----------------------------------------------------------------------------
     def schema_text(self) -> str:
@@ -100,14 +98,6 @@ class CdrType:
         return "\n".join(lines) + "\n"
 
     # -- encode / decode ---------------------------------------------------------------------
-    def empty(self) -> np.ndarray:
-        """A zeroed fixed part (a 0-d structured array) to fill field by field."""
-        return np.zeros((), dtype=self.dtype)
-
-    def pack(self, fixed: np.ndarray, strings: Mapping[str, str] | None = None) -> bytes:
-        """One message: the header, ``fixed`` (from :meth:`empty`), then the strings (missing: empty)."""
-        return self._with_strings([HEADER, fixed.tobytes()], strings)
-
     def pack_values(self, values: Sequence, strings: Mapping[str, str] | None = None) -> bytes:
         """One message from the fixed part's values flattened in field order (:attr:`slices`; the
         fast path from Python numbers). Raises ``struct.error``/TypeError for a value of the wrong kind."""
@@ -122,12 +112,6 @@ class CdrType:
                 out.append(b"\x00" * pad + _U32.pack(len(b)) + b)
                 pos += pad + 4 + len(b)
         return b"".join(out)
-
-    def unpack(self, data: bytes | memoryview) -> tuple[np.ndarray, dict[str, str]]:
-        """(fixed part as a 0-d structured array, strings) of one message; raises :class:`CdrError`."""
-        body = self._body(data)
-        fixed = np.frombuffer(body[: self.fixed_size], dtype=self.dtype, count=1).reshape(())
-        return fixed, self._strings(body)
 
     def unpack_values(self, data: bytes | memoryview) -> tuple[tuple, dict[str, str]]:
         """(the fixed part's values flattened in field order, strings); raises :class:`CdrError`."""
