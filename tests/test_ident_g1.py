@@ -52,7 +52,10 @@ def test_identify_on_the_g1_backend_against_the_sim_bridge(tmp_path):
         os.killpg(bridge.pid, signal.SIGKILL)
         bridge.wait(10)
     f = ident.fit
-    assert ident.n_records > 3000  # ~500 Hz LowState over 8 s
+    # the robot's state stream was read through the G1 backend for the whole run: ~4,000 LowStates in
+    # 8 s on a quiet machine (500 Hz); how many arrive is the machine's rate (a CI run on a slow VM got
+    # 2,159), so the bound is 125 Hz; what the data gives, the fit, is asserted below
+    assert ident.n_records > 1000
     # closer to the bridge's simulated drivers (the default config's robot: arm means 0.848 / 0.923)
     # than the estimator's defaults (0.9 / 0.9) are: 8 s of real-time data moves both toward them
     from kpid.backend.nonideal import ActuatorNonideal
